@@ -1,0 +1,163 @@
+"""The dataset on disk: ``.npy`` shards plus a JSON manifest (format: datasets/README.md).
+
+Written by :class:`e2e_course.recorder.DatasetRecorder`, read here; taught in notebook 01.
+Everything loads with ``allow_pickle=False`` and frames are memory-mapped, so a paper-scale
+dataset (85,000 frames, under 4 GB) is never read into memory at once.
+"""
+from __future__ import annotations
+
+import bisect
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+MANIFEST = "manifest.json"
+SHARD_DIR = "shards"
+STRATEGIES = ("lane_center", "recovery", "braking", "human", "model")
+DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}
+
+# Per-frame metadata, one structured row per frame (no object fields, so no pickle).
+META_DTYPE = np.dtype([
+    ("episode", "<i4"),             # episode number within the dataset
+    ("seed", "<i8"),                # reset seed of that episode
+    ("step", "<i4"),                # step within the episode
+    ("time", "<f4"),                # simulated seconds since the episode start
+    ("strategy", "u1"),             # index into STRATEGIES
+    ("speed", "<f4"),               # m/s
+    ("lateral_offset", "<f4"),      # m from the lane centre, positive = right
+    ("heading_error", "<f4"),       # rad, vehicle heading minus lane heading
+    ("lane_index", "i1"),
+    ("executed_steering", "<f4"),   # what was sent to the car (paper units)
+    ("executed_throttle", "<f4"),
+])
+
+
+class DatasetError(ValueError):
+    """A dataset folder, manifest or shard that is not what the course expects."""
+
+
+def shard_paths(root: Path, name: str) -> dict[str, Path]:
+    base = Path(root) / SHARD_DIR / name
+    return {k: base.with_name(f"{name}.{k}.npy") for k in ("frames", "controls", "meta")}
+
+
+def read_manifest(root: str | os.PathLike) -> dict:
+    root = Path(root)
+    path = root / MANIFEST
+    if not root.is_dir():
+        raise DatasetError(f"{root}: not a folder (expected a dataset folder with {MANIFEST})")
+    if not path.is_file():
+        raise DatasetError(f"{root}: not a dataset (no {MANIFEST}); make one with `e2e-course collect --out {root}`")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: corrupt manifest ({exc})") from None
+    if manifest.get("schema_version") != SCHEMA_VERSION:
+        raise DatasetError(f"{path}: schema_version {manifest.get('schema_version')!r}, "
+                           f"this course reads version {SCHEMA_VERSION}")
+    for key in ("frame_shape", "shards", "backend"):
+        if key not in manifest:
+            raise DatasetError(f"{path}: missing field {key!r}")
+    return manifest
+
+
+def _load(path: Path, mmap: bool) -> np.ndarray:
+    if not path.is_file():
+        raise DatasetError(f"{path}: shard file missing")
+    try:
+        return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise DatasetError(f"{path}: corrupt or truncated shard ({exc})") from None
+
+
+@dataclass
+class Shard:
+    name: str
+    frames: np.ndarray      # (n, H, W, 3) uint8, memory-mapped
+    controls: np.ndarray    # (n, 2) float32, [steering, throttle] labels in paper units
+    meta: np.ndarray        # (n,) META_DTYPE
+
+
+class DrivingDataset:
+    """A recorded dataset: ``len(ds)`` frames, ``ds.frame(i)``, ``ds.controls``, ``ds.meta``.
+
+    ``controls`` and ``meta`` are concatenated in memory (a few MB at paper scale); frames
+    stay memory-mapped per shard and are fetched with :meth:`frame` / :meth:`frames_at`.
+    """
+
+    def __init__(self, root: str | os.PathLike, mmap: bool = True):
+        self.root = Path(root)
+        self.manifest = read_manifest(self.root)
+        self.frame_shape = tuple(self.manifest["frame_shape"])
+        self.shards: list[Shard] = []
+        for entry in self.manifest["shards"]:
+            self.shards.append(self._open_shard(entry, mmap))
+        sizes = [len(s.controls) for s in self.shards]
+        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.controls = (np.concatenate([s.controls for s in self.shards]) if self.shards
+                         else np.zeros((0, 2), np.float32))
+        self.meta = (np.concatenate([s.meta for s in self.shards]) if self.shards
+                     else np.zeros(0, META_DTYPE))
+
+    def _open_shard(self, entry: dict, mmap: bool) -> Shard:
+        name, n = entry["name"], int(entry["frames"])
+        paths = shard_paths(self.root, name)
+        frames = _load(paths["frames"], mmap)
+        controls = _load(paths["controls"], False)
+        meta = _load(paths["meta"], False)
+        if frames.dtype != np.uint8 or frames.shape[1:] != self.frame_shape:
+            raise DatasetError(f"{paths['frames']}: frames {frames.dtype} {frames.shape[1:]}, "
+                               f"expected uint8 {self.frame_shape} (manifest frame_shape)")
+        if controls.dtype != np.float32 or controls.ndim != 2 or controls.shape[1] != 2:
+            raise DatasetError(f"{paths['controls']}: controls {controls.dtype} {controls.shape}, expected float32 (n, 2)")
+        if meta.dtype != META_DTYPE:
+            raise DatasetError(f"{paths['meta']}: metadata fields {meta.dtype.names}, expected {META_DTYPE.names}")
+        if not (len(frames) == len(controls) == len(meta) == n):
+            raise DatasetError(f"{paths['frames'].parent}/{name}.*: lengths frames={len(frames)} "
+                               f"controls={len(controls)} meta={len(meta)}, manifest says {n}")
+        bad = ~np.isfinite(controls).all(axis=1) | (np.abs(controls[:, 0]) > 100) | (np.abs(controls[:, 1]) > 60)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DatasetError(f"{paths['controls']}: index {i}: label {controls[i].tolist()} is NaN or out of "
+                               "range (steering -100..100, throttle -60..60)")
+        return Shard(name, frames, controls, meta)
+
+    def __len__(self) -> int:
+        return int(self._starts[-1])
+
+    def locate(self, i: int) -> tuple[Shard, int]:
+        """(shard, index inside it) of global frame ``i``."""
+        if not 0 <= i < len(self):
+            raise IndexError(f"frame {i} outside dataset of {len(self)} frames")
+        k = bisect.bisect_right(self._starts, i) - 1
+        return self.shards[k], int(i - self._starts[k])
+
+    def frame(self, i: int) -> np.ndarray:
+        shard, j = self.locate(int(i))
+        return np.asarray(shard.frames[j])
+
+    def frames_at(self, indices) -> np.ndarray:
+        """Frames at global ``indices`` as one (len, H, W, 3) uint8 array."""
+        indices = np.asarray(indices, dtype=np.int64)
+        out = np.empty((len(indices), *self.frame_shape), np.uint8)
+        for n, i in enumerate(indices):
+            out[n] = self.frame(i)
+        return out
+
+    @property
+    def strategies(self) -> np.ndarray:
+        """Strategy name of every frame."""
+        return np.asarray(STRATEGIES)[self.meta["strategy"]]
+
+    @property
+    def episodes(self) -> np.ndarray:
+        return self.meta["episode"]
+
+
+def open_dataset(root: str | os.PathLike, mmap: bool = True) -> DrivingDataset:
+    """Open and validate a dataset folder; raises :class:`DatasetError` naming the bad file."""
+    return DrivingDataset(root, mmap=mmap)
