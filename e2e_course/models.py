@@ -1,0 +1,166 @@
+"""The two networks the paper compares (notebook 03): PilotNet from scratch and VGG-19 transfer.
+
+Both take the pre-processed input (3, 66, 200) and predict 2 numbers, steering/100 and
+throttle/60 (see :meth:`e2e_course.Controls.normalized`).
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+MODEL_KINDS = ("pilotnet", "vgg19")
+INPUT_SHAPE = (3, 66, 200)
+ACTIVATIONS = {"relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+
+
+class ModelError(ValueError):
+    """An unknown model kind or a bad model setting."""
+
+
+def _activation(name: str) -> nn.Module:
+    if name not in ACTIVATIONS:
+        raise ModelError(f"activation {name!r} unknown; expected one of {', '.join(ACTIVATIONS)}")
+    return ACTIVATIONS[name]()
+
+
+class PilotNet(nn.Module):
+    """NVIDIA PilotNet (Bojarski et al. 2016, arXiv 1604.07316) with 2 outputs.
+
+    Normalisation, conv 24/36/48 (5x5, stride 2), conv 64/64 (3x3), FC 100/50/10, then
+    2 outputs. About 252k parameters at 66x200. Deviations from the 2016 paper, all settable:
+
+    * ``activation`` (default ``"elu"``; the 2016 paper does not name one, peers use ELU);
+    * ``dropout`` before each hidden FC layer (default 0: the original has none);
+    * ``normalize``: the original's normalisation layer is a fixed affine map. Our
+      ``preprocess`` already scales the input, so the default ``"batchnorm"`` is a
+      BatchNorm over the 3 input channels (6 weights) that evens out the much smaller spread
+      of the U and V channels; ``"none"`` trusts the pre-processing alone.
+    """
+
+    def __init__(self, activation: str = "elu", dropout: float = 0.0, normalize: str = "batchnorm",
+                 input_shape=INPUT_SHAPE):
+        super().__init__()
+        if normalize not in ("batchnorm", "none"):
+            raise ModelError(f"normalize {normalize!r} unknown; expected 'batchnorm' or 'none'")
+        if not 0.0 <= dropout < 1.0:
+            raise ModelError(f"dropout must lie in [0, 1), got {dropout}")
+        self.config = {"activation": activation, "dropout": float(dropout), "normalize": normalize,
+                       "input_shape": list(input_shape)}
+        self.norm = nn.BatchNorm2d(input_shape[0]) if normalize == "batchnorm" else nn.Identity()
+        layers, c = [], input_shape[0]
+        for out, k, s in [(24, 5, 2), (36, 5, 2), (48, 5, 2), (64, 3, 1), (64, 3, 1)]:
+            layers += [nn.Conv2d(c, out, k, stride=s), _activation(activation)]
+            c = out
+        self.conv = nn.Sequential(*layers)
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, *input_shape)).numel()
+        fc = []
+        for n_in, n_out in [(flat, 100), (100, 50), (50, 10)]:
+            fc += ([nn.Dropout(dropout)] if dropout else []) + [nn.Linear(n_in, n_out), _activation(activation)]
+        self.fc = nn.Sequential(nn.Flatten(), *fc, nn.Linear(10, 2))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(self.norm(x)))
+
+
+def vgg19_features() -> nn.Sequential:
+    """The 16-conv VGG-19 stack (torchvision layout, so ImageNet ``features.*`` keys load)."""
+    from torchvision.models.vgg import cfgs, make_layers
+    features = make_layers(cfgs["E"], batch_norm=False)
+    for m in features.modules():
+        if isinstance(m, nn.Conv2d):  # torchvision's VGG initialisation
+            nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            nn.init.zeros_(m.bias)
+    return features
+
+
+def vgg_feature_shape(input_shape=INPUT_SHAPE) -> tuple[int, int, int]:
+    """Shape of the conv features for ``input_shape``: (512, 2, 6) at 66x200 (5 max-pools)."""
+    h, w = input_shape[1], input_shape[2]
+    for _ in range(5):
+        h, w = h // 2, w // 2
+    if h < 1 or w < 1:
+        raise ModelError(f"input {tuple(input_shape)} is too small for VGG-19's 5 max-pools")
+    return 512, h, w
+
+
+class VGG19Head(nn.Module):
+    """The new fully connected head trained on frozen VGG-19 features."""
+
+    def __init__(self, in_features: int, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu"):
+        super().__init__()
+        layers, n = [nn.Flatten()], in_features
+        for h in hidden:
+            layers += [nn.Dropout(dropout), nn.Linear(n, h), _activation(activation)]
+            n = h
+        self.net = nn.Sequential(*layers, nn.Linear(n, 2))
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        return self.net(f)
+
+
+class VGG19Transfer(nn.Module):
+    """VGG-19 convolution layers, frozen, plus a new head with 2 outputs (paper section III).
+
+    torchvision's ``avgpool`` and 1000-class classifier are dropped: at 66x200 the conv
+    stack gives 512x2x6 features, which the head reads directly. The input pipeline is
+    RGB with ImageNet mean/std (``colour="rgb_imagenet"`` in the pre-processing config),
+    because that is what the ImageNet filters were trained on; notebook 03 explains the choice.
+    ImageNet weights are loaded by :mod:`e2e_course.weights`, not here.
+    """
+
+    def __init__(self, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu",
+                 input_shape=INPUT_SHAPE):
+        super().__init__()
+        self.config = {"hidden": [int(h) for h in hidden], "dropout": float(dropout),
+                       "activation": activation, "input_shape": list(input_shape)}
+        self.features = vgg19_features()
+        self.freeze_features()
+        c, h, w = vgg_feature_shape(input_shape)
+        self.head = VGG19Head(c * h * w, hidden, dropout, activation)
+
+    def freeze_features(self) -> None:
+        for p in self.features.parameters():
+            p.requires_grad_(False)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        self.features.eval()  # frozen: always in inference mode
+        return self
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+
+def build_model(kind: str, **cfg) -> nn.Module:
+    """``build_model("pilotnet", activation="relu")`` or ``build_model("vgg19", hidden=(256, 64))``."""
+    classes = {"pilotnet": PilotNet, "vgg19": VGG19Transfer}
+    if kind not in classes:
+        raise ModelError(f"unknown model kind {kind!r}; expected one of {', '.join(MODEL_KINDS)}")
+    if "input_shape" in cfg:
+        cfg["input_shape"] = tuple(cfg["input_shape"])
+    try:
+        return classes[kind](**cfg)
+    except TypeError as exc:
+        raise ModelError(f"bad settings for {kind}: {exc}") from None
+
+
+def model_kind(model: nn.Module) -> str:
+    if isinstance(model, PilotNet):
+        return "pilotnet"
+    if isinstance(model, VGG19Transfer):
+        return "vgg19"
+    raise ModelError(f"{type(model).__name__} is not a course model")
+
+
+def count_parameters(model: nn.Module) -> tuple[int, int]:
+    """(trainable, frozen) parameter counts."""
+    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    frozen = sum(p.numel() for p in model.parameters() if not p.requires_grad)
+    return trainable, frozen
+
+
+def describe(model: nn.Module) -> str:
+    """One line: kind and parameter counts."""
+    t, f = count_parameters(model)
+    return f"{model_kind(model)}: {t:,} trainable + {f:,} frozen = {t + f:,} parameters"
