@@ -1,0 +1,161 @@
+"""Frozen VGG-19 conv features, computed once and cached on disk (notebook 03).
+
+The conv stack is frozen, so its output for a given frame never changes: computing it every
+epoch is wasted work (``bench/train.py`` measures how much). One ``.npy`` per augmentation
+variant (``original``, ``flip``, optionally ``dark`` / ``flip_dark``) holds the features of
+every frame of a dataset. The file name is a hash of the dataset manifest, the pre-processing
+config, the weights identity and the variant, so changing any of them is a cache miss.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .augment import darken, flip, lateral_axis
+from .checkpoint import dataset_hash
+from .models import vgg_feature_shape
+from .recorder import atomic_save_npy, atomic_write_json
+
+FORMAT_VERSION = 1
+VARIANTS = ("original", "flip", "dark", "flip_dark")
+DARK_FACTOR = 0.65      # the middle of the Augmenter's default darkening range (0.4, 0.9)
+CACHE_ENV = "E2E_COURSE_CACHE"
+STORE_DTYPE = np.float16   # halves the disk: 12 KB per frame and variant at 66x200
+
+
+class FeatureCacheError(ValueError):
+    """An unknown variant or an unusable cache folder."""
+
+
+def default_cache_dir() -> Path:
+    """``$E2E_COURSE_CACHE/features`` or ``~/.cache/e2e_course/features``."""
+    root = os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "e2e_course"
+    return Path(root) / "features"
+
+
+def apply_variant(frames: np.ndarray, variant: str, axis: int) -> np.ndarray:
+    """(N, H, W, 3) frames as the augmentation ``variant`` sees them."""
+    if variant not in VARIANTS:
+        raise FeatureCacheError(f"unknown feature variant {variant!r}; expected one of {VARIANTS}")
+    out = []
+    for f in frames:
+        if "flip" in variant:
+            f, _ = flip(f, np.zeros(2, np.float32), axis)
+        if "dark" in variant:
+            f, _ = darken(f, None, DARK_FACTOR)
+        out.append(f)
+    return np.stack(out) if out else frames
+
+
+def variant_labels(labels: np.ndarray, variant: str) -> np.ndarray:
+    """Normalised (N, 2) labels for a variant: flipping negates steering."""
+    labels = np.array(labels, np.float32, copy=True)
+    if "flip" in variant:
+        labels[:, 0] *= -1
+    return labels
+
+
+def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str,
+              variant: str, axis: int) -> str:
+    material = {"format": FORMAT_VERSION, "dataset": manifest_hash, "frames": int(n_frames),
+                "preprocess": preprocess, "weights": weights_identity, "variant": variant,
+                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": "vgg19.features"}
+    return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()[:20]
+
+
+@dataclass
+class FeatureSet:
+    """Cached features: ``arrays[variant]`` is (N, 512, 2, 6) float16 (memory-mapped)."""
+
+    arrays: dict
+    paths: dict
+    hits: dict                       # variant -> True (read from disk) / False (computed)
+    seconds: float = 0.0             # time spent computing (0 on a full hit)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def all_hit(self) -> bool:
+        return all(self.hits.values())
+
+    def report(self) -> str:
+        parts = [f"{v}: {'hit' if h else 'miss (computed)'}" for v, h in self.hits.items()]
+        return "feature cache " + ", ".join(parts) + (f"; {self.seconds:.1f} s computing" if self.seconds else "")
+
+
+@torch.inference_mode()
+def compute_features(frames_fn, n: int, features, config, variant: str, axis: int,
+                     batch_size: int = 32, device="cpu", progress: bool = True) -> np.ndarray:
+    """Run the frozen conv stack over frames ``frames_fn(indices)`` for ``range(n)``."""
+    from tqdm.auto import tqdm
+    from .preprocess import preprocess_batch
+    c, h, w = vgg_feature_shape(config.output_shape)
+    out = np.empty((n, c, h, w), STORE_DTYPE)
+    features = features.to(device).eval()
+    for start in tqdm(range(0, n, batch_size), desc=f"VGG-19 features ({variant})", disable=not progress,
+                      unit="batch", leave=False):
+        idx = np.arange(start, min(n, start + batch_size))
+        x = preprocess_batch(apply_variant(frames_fn(idx), variant, axis), config).to(device)
+        out[idx] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
+    return out
+
+
+def cached_features(ds, features, config, weights_identity: str, variants=("original", "flip"),
+                    cache_dir: str | os.PathLike | None = None, batch_size: int = 32, device="cpu",
+                    progress: bool = True, log=print) -> FeatureSet:
+    """Features of every frame of dataset ``ds`` for each variant: read from the cache, or
+    computed with ``features`` (the frozen conv stack) and saved (atomic, no pickle)."""
+    cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FeatureCacheError(f"{cache_dir}: feature cache folder cannot be created ({exc.strerror or exc})") from None
+    axis = lateral_axis(ds.manifest.get("backend", "highway"))
+    mhash, pre = dataset_hash(ds.manifest), config.to_dict()
+    expected = (len(ds), *vgg_feature_shape(config.output_shape))
+    arrays, paths, hits, seconds = {}, {}, {}, 0.0
+    for variant in variants:
+        if variant not in VARIANTS:
+            raise FeatureCacheError(f"unknown feature variant {variant!r}; expected one of {VARIANTS}")
+        key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis)
+        path = cache_dir / f"vgg19-{variant}-{key}.npy"
+        arr = _read(path, expected, log)
+        hits[variant] = arr is not None
+        if arr is None:
+            t0 = time.perf_counter()
+            data = compute_features(ds.frames_at, len(ds), features, config, variant, axis,
+                                    batch_size, device, progress)
+            seconds += time.perf_counter() - t0
+            atomic_save_npy(path, data)
+            atomic_write_json(path.with_suffix(".json"), {
+                "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant,
+                "preprocess": pre, "weights": weights_identity, "shape": list(expected),
+                "dtype": np.dtype(STORE_DTYPE).name, "seconds": seconds})
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        arrays[variant], paths[variant] = arr, path
+    fs = FeatureSet(arrays, paths, hits, seconds, {"dataset_hash": mhash, "weights": weights_identity})
+    if log:
+        log(fs.report())
+    return fs
+
+
+def _read(path: Path, expected: tuple, log) -> np.ndarray | None:
+    if not path.is_file():
+        return None
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        if log:
+            log(f"feature cache {path.name}: unreadable ({exc}); recomputing")
+        return None
+    if arr.shape != expected or arr.dtype != STORE_DTYPE:
+        if log:
+            log(f"feature cache {path.name}: shape {arr.shape} {arr.dtype}, expected {expected}; recomputing")
+        return None
+    return arr
