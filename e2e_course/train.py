@@ -187,7 +187,6 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
     if last_path.exists() and not resume:
         raise TrainError(f"{run_dir}: already holds a run (last.pt); pass --resume to continue it "
                          "or choose another --out")
-    run_dir.mkdir(parents=True, exist_ok=True)
 
     config = config_for_dataset(ds, colour=colour or DEFAULT_COLOUR.get(model_kind, "yuv"))
     mhash = dataset_hash(ds.manifest)
@@ -204,6 +203,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
             log("WARNING: VGG-19 conv layers are RANDOM (no ImageNet weights; allow_random_init=True). "
                 "This run tests the code path, not transfer learning.")
     model.to(dev)
+    run_dir.mkdir(parents=True, exist_ok=True)
     trainable, frozen = count_parameters(model)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
 
