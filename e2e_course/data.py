@@ -159,6 +159,13 @@ class FrameDataset(Dataset):
         return preprocess(frame, self.config), y
 
 
+def collate(samples):
+    """Stack ``(x, y)`` samples with numpy: torch.stack's threads stall on a busy 2-core CPU."""
+    x = np.stack([x.numpy() for x, _ in samples])
+    y = np.stack([y.numpy() for _, y in samples])
+    return torch.from_numpy(x), torch.from_numpy(y)
+
+
 def make_loader(data, indices=None, config: PreprocessConfig | None = None, augment=None, batch_size: int = 128,
                 shuffle: bool = True, num_workers: int = 0, seed: int = 0, persistent_workers: bool = False,
                 drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
@@ -174,4 +181,4 @@ def make_loader(data, indices=None, config: PreprocessConfig | None = None, augm
     if num_workers > 0:
         kw = {"multiprocessing_context": "spawn", "persistent_workers": persistent_workers}
     return DataLoader(fd, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers, drop_last=drop_last,
-                      pin_memory=pin_memory, generator=torch.Generator().manual_seed(seed), **kw)
+                      pin_memory=pin_memory, collate_fn=collate, generator=torch.Generator().manual_seed(seed), **kw)
