@@ -115,10 +115,10 @@ class GTABackend:
                 self.latencies_ms.append((self.clock() - self._captured_at) * 1000.0)
         intervention, source, done = False, None, False
         if self.pad is not None and self.human is not None:
-            source, done = self._check_supervisor()
+            source, done, state = self._check_supervisor()
             if source is not None and not done:
                 intervention = True
-                done = self._take_over(source)
+                done = self._take_over(source, state)
         self._pace()
         obs = self.observe()
         obs.done = done
@@ -179,19 +179,19 @@ class GTABackend:
         return abs(s) > self.takeover_threshold or abs(t) > self.takeover_threshold
 
     def _check_supervisor(self):
-        """(source, quit): what the person did since the last step."""
+        """(source, quit, pad state): what the person did since the last step."""
         state = self.human.poll()
         if self.human.was_pressed(state, "quit"):
-            return "quit", True
+            return "quit", True, state
         if self.key is not None and self.key.poll():
-            return "key", False
+            return "key", False, state
         if self.human.was_pressed(state, "intervene"):
-            return "button", False
+            return "button", False, state
         if self._moved(state):
-            return "takeover", False
-        return None, False
+            return "takeover", False, state
+        return None, False, state
 
-    def _take_over(self, source: str, counted: bool = False) -> bool:
+    def _take_over(self, source: str, state=None, counted: bool = False) -> bool:
         """Relay the person's pad to the virtual pad until they hand back; True if they quit."""
         if not counted:
             self.interventions += 1
@@ -204,6 +204,8 @@ class GTABackend:
         else:
             print(f"intervention ({source}): you drive; hand back with the pause button"
                   + (f" or {self.key.key}" if getattr(self.key, "key", None) else ""), flush=True)
+            if state is not None:
+                self.pad.send(state.controls)       # the person's input from this instant on
             while True:
                 state = self.human.poll()
                 self.pad.send(state.controls)       # the game sees the person; the watchdog stays fed

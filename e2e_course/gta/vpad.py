@@ -231,14 +231,14 @@ class SafePad:
             self.last_sent = NEUTRAL
             self._armed, self._braking_since = False, None
 
-    def safe_stop(self, reason: str) -> None:
+    def safe_stop(self, reason: str, now: float | None = None) -> None:
         """Neutral steering, brake applied; never raises (a failing device is noted in ``stops``)."""
         with self._lock:
             self._armed = False
             try:
                 self.pad.send(SAFE)
                 self.last_sent = SAFE
-                self._braking_since = self.clock()
+                self._braking_since = self.clock() if now is None else now
             except Exception as exc:
                 reason = f"{reason} (device failed: {exc!r})"
             self.stops.append(reason)
@@ -250,7 +250,7 @@ class SafePad:
                 return None
             now = self.clock() if now is None else now
             if self._armed and now - self._last_send > self.stall_seconds:
-                self.safe_stop("stall")
+                self.safe_stop("stall", now)
                 return "stall"
             if (self._braking_since is not None and self.brake_seconds is not None
                     and now - self._braking_since >= self.brake_seconds):
