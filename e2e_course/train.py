@@ -288,7 +288,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
         for b, (x, y) in enumerate(bar):
             loss = _loss(forward(x), y)
             if not torch.isfinite(loss):
-                bad = (epoch, b, float(loss))
+                bad = (epoch, b, loss.item())
                 break
             opt.zero_grad(set_to_none=True)
             loss.backward()

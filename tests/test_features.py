@@ -1,0 +1,102 @@
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from e2e_course.augment import flip
+from e2e_course.backends.base import DrivingStatus, Observation
+from e2e_course.controls import Controls
+from e2e_course.dataset import open_dataset
+from e2e_course.drivers.base import Driver, DriverOutput
+from e2e_course.features import (FeatureCacheError, apply_variant, cached_features, compute_features,
+                                 variant_labels)
+from e2e_course.loop import run_episode
+from e2e_course.preprocess import config_for_dataset
+from e2e_course.recorder import DatasetRecorder
+
+
+class NoiseBackend:
+    name, frame_shape, fps = "highway", (66, 232, 3), 10.0
+
+    def reset(self, seed=None):
+        self.rng = np.random.default_rng(seed)
+        return self._obs()
+
+    def _obs(self):
+        return Observation(self.rng.integers(0, 256, self.frame_shape, dtype=np.uint8),
+                           DrivingStatus(extra={"label": (float(self.rng.uniform(-90, 90)), 10.0)}))
+
+    def step(self, controls):
+        return self._obs()
+
+    def close(self):
+        pass
+
+
+class LabelDriver(Driver):
+    def act(self, obs):
+        return DriverOutput(Controls(*obs.status.extra["label"]))
+
+
+def record(root, episodes, steps=5):
+    rec = DatasetRecorder(root, NoiseBackend.frame_shape, "highway", NoiseBackend.fps)
+    for e in range(rec.next_episode, rec.next_episode + episodes):
+        run_episode(NoiseBackend(), LabelDriver(), [rec], seed=e, episode=e, max_steps=steps)
+    rec.close()
+    return open_dataset(root)
+
+
+def stand_in():
+    """A cheap module with VGG-19's output shape at 66x200 (512 x 2 x 6)."""
+    torch.manual_seed(0)
+    return nn.Sequential(nn.AdaptiveAvgPool2d((2, 6)), nn.Conv2d(3, 512, 1)).eval()
+
+
+@pytest.fixture
+def ds(tmp_path):
+    return record(tmp_path / "ds", episodes=2)
+
+
+def test_hit_after_miss_and_values(ds, tmp_path):
+    cfg, logs = config_for_dataset(ds), []
+    a = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
+    assert a.hits == {"original": False, "flip": False} and a.seconds > 0
+    b = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
+    assert b.all_hit and b.seconds == 0
+    assert "original: miss (computed)" in logs[0] and logs[1] == "feature cache original: hit, flip: hit"
+    assert b.arrays["original"].shape == (len(ds), 512, 2, 6) and b.arrays["original"].dtype == np.float16
+    np.testing.assert_array_equal(a.arrays["flip"], b.arrays["flip"])
+    # the flip variant holds the features of the flipped frames
+    frames = ds.frames_at([0, 1])
+    flipped = np.stack([flip(f, np.zeros(2, np.float32), axis=0)[0] for f in frames])
+    np.testing.assert_array_equal(apply_variant(frames, "flip", 0), flipped)
+    direct = compute_features(lambda i: flipped[i], 2, stand_in(), cfg, "original", 0, progress=False)
+    np.testing.assert_array_equal(b.arrays["flip"][:2], direct)
+    assert not np.array_equal(b.arrays["flip"][:2], b.arrays["original"][:2])
+
+
+def test_invalidation(ds, tmp_path):
+    c, cfg = tmp_path / "c", config_for_dataset(ds)
+    kw = dict(variants=("original",), cache_dir=c, progress=False, log=None)
+    base = cached_features(ds, stand_in(), cfg, "w1", **kw)
+    assert not cached_features(ds, stand_in(), config_for_dataset(ds, colour="rgb_imagenet"), "w1", **kw).all_hit
+    assert not cached_features(ds, stand_in(), cfg, "w2", **kw).all_hit
+    assert cached_features(ds, stand_in(), cfg, "w1", **kw).all_hit
+    grown = record(ds.root, episodes=1)      # the dataset changes: more frames, new manifest
+    again = cached_features(grown, stand_in(), cfg, "w1", **kw)
+    assert not again.all_hit and len(again.arrays["original"]) == len(grown) > len(ds)
+    # a damaged cache file is recomputed, not trusted
+    base.paths["original"].write_bytes(b"broken")
+    logs = []
+    fixed = cached_features(ds, stand_in(), cfg, "w1", variants=("original",), cache_dir=c, progress=False,
+                            log=logs.append)
+    assert not fixed.all_hit and "unreadable" in logs[0]
+
+
+def test_variant_labels_and_errors(ds, tmp_path):
+    y = np.array([[0.5, 0.2]], np.float32)
+    np.testing.assert_array_equal(variant_labels(y, "flip_dark"), y * [[-1, 1]])
+    np.testing.assert_array_equal(variant_labels(y, "dark"), y)
+    with pytest.raises(FeatureCacheError, match="unknown feature variant 'mirror'"):
+        cached_features(ds, stand_in(), config_for_dataset(ds), "w", variants=("mirror",), cache_dir=tmp_path,
+                        log=None)
