@@ -66,9 +66,9 @@ def categories(controls: np.ndarray, config: BalanceConfig = BalanceConfig()) ->
             "braking": controls[:, 1] < 0}
 
 
-def _counts(controls, strategies) -> dict:
+def _counts(controls, strategies, config: BalanceConfig) -> dict:
     c = {"frames": int(len(controls))}
-    c.update({k: int(m.sum()) for k, m in categories(controls).items()})
+    c.update({k: int(m.sum()) for k, m in categories(controls, config).items()})
     names, n = np.unique(strategies, return_counts=True)
     c["per_strategy"] = {str(k): int(v) for k, v in zip(names, n)}
     return c
@@ -101,20 +101,21 @@ class BalanceReport:
     steer_after: np.ndarray | None = None
     throttle_before: np.ndarray | None = None
     throttle_after: np.ndarray | None = None
+    config: BalanceConfig = field(default_factory=BalanceConfig)
 
     def text(self) -> str:
         rows = [("frames", self.before["frames"], self.after["frames"]),
-                ("turns |s|>0.3", self.before["turn"], self.after["turn"]),
-                ("straight, throttle>0", self.before["straight_forward"], self.after["straight_forward"]),
+                (f"turns |s|>{self.config.turn_threshold:g}", self.before["turn"], self.after["turn"]),
+                (f"straight |s|<={self.config.straight_threshold:g}, thr>0", self.before["straight_forward"], self.after["straight_forward"]),
                 ("braking", self.before["braking"], self.after["braking"])]
         for k in sorted(set(self.before["per_strategy"]) | set(self.after["per_strategy"])):
             rows.append((f"strategy {k}", self.before["per_strategy"].get(k, 0), self.after["per_strategy"].get(k, 0)))
-        out = [f"{'':24}{'before':>9}{'after':>9}"]
+        out = [f"{'':30}{'before':>9}{'after':>9}"]
         for name, b, a in rows:
             pb = 100 * b / max(self.before["frames"], 1)
             pa = 100 * a / max(self.after["frames"], 1)
-            out.append(f"{name:24}{b:9d}{a:9d}   ({pb:4.1f}% -> {pa:4.1f}%)" if name != "frames"
-                       else f"{name:24}{b:9d}{a:9d}")
+            out.append(f"{name:30}{b:9d}{a:9d}   ({pb:4.1f}% -> {pa:4.1f}%)" if name != "frames"
+                       else f"{name:30}{b:9d}{a:9d}")
         out.append("steps: " + ", ".join(f"{n} -> {k}" for n, k in self.steps))
         if self.steer_before is not None:
             out += ["", "steering histogram:",
@@ -160,7 +161,7 @@ def balance(controls: np.ndarray, strategies=None, config: BalanceConfig | None 
         raise BalanceError("nothing to balance: the dataset (or split) is empty")
     rng = np.random.default_rng(seed)
     idx0 = idx
-    before = _counts(controls[idx], strategies[idx])
+    before = _counts(controls[idx], strategies[idx], config)
     steps = []
 
     if config.drop_straight > 0:
@@ -197,9 +198,9 @@ def balance(controls: np.ndarray, strategies=None, config: BalanceConfig | None 
     if len(idx) == 0:
         raise BalanceError(f"no frames left after balancing with {config}; lower drop_straight or check the data")
     idx = np.sort(idx)
-    report = BalanceReport(before, _counts(controls[idx], strategies[idx]), steps,
+    report = BalanceReport(before, _counts(controls[idx], strategies[idx], config), steps,
                            controls[idx0, 0] / STEERING_MAX, controls[idx, 0] / STEERING_MAX,
-                           controls[idx0, 1] / THROTTLE_MAX, controls[idx, 1] / THROTTLE_MAX)
+                           controls[idx0, 1] / THROTTLE_MAX, controls[idx, 1] / THROTTLE_MAX, config)
     return idx, report
 
 
