@@ -218,7 +218,11 @@ def dataset_balance_report(ds, config: BalanceConfig | None = None, seed: int = 
     head = (f"balance (drop {config.drop_straight:.0%} of straight forward frames, turns |s|>{config.turn_threshold} "
             f"x{config.turn_copies}" + (f", {config.hist_bins} bins" if config.hist_bins else "")
             + (f", mix {config.target_mix}" if config.target_mix else "") + f", seed {seed}):")
-    return head + "\n" + report.text()
+    q = np.percentile(np.abs(ds.controls[:, 0]) / STEERING_MAX, [50, 90, 99])
+    scale = (f"|steering|/100: median {q[0]:.3f}, 90th percentile {q[1]:.3f}, 99th {q[2]:.3f}"
+             + (" (few frames pass turn_threshold: see notebook 02 on scaling it)"
+                if q[2] <= config.turn_threshold else ""))
+    return head + "\n" + report.text() + "\n" + scale
 
 
 balance_report_text = dataset_balance_report
