@@ -60,8 +60,10 @@ def display():
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     os.close(write_fd)
     try:
-        ready, _, _ = select.select([read_fd], [], [], 20)
-        number = os.read(read_fd, 16).decode().strip() if ready else ""
+        got = b""       # the number, then a newline; read_fd stays open (Xvfb dies if it cannot write)
+        while not got.endswith(b"\n") and select.select([read_fd], [], [], 20)[0]:
+            got += os.read(read_fd, 16)
+        number = got.decode().strip()
         if not number:
             pytest.fail("Xvfb did not report a display number within 20 s")
         yield f":{number}"

@@ -12,6 +12,7 @@ import collections
 import sys
 import time
 
+import cv2
 import numpy as np
 
 from .deps import CaptureError, require
@@ -150,7 +151,7 @@ class ScreenCapture:
         left, top, width, height = self.region
         shot = self._sct.grab({"left": left, "top": top, "width": width, "height": height})
         bgra = np.frombuffer(shot.raw, np.uint8).reshape(shot.height, shot.width, 4)
-        return np.ascontiguousarray(bgra[:, :, 2::-1])
+        return cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGB)      # ~10x faster than a strided numpy copy
 
     def _grab_dxcam(self) -> np.ndarray:
         left, top, width, height = self.region
