@@ -14,53 +14,19 @@ from __future__ import annotations
 
 import argparse
 import os
-import select
-import shutil
-import subprocess
 import sys
-import textwrap
 import time
 
 import numpy as np
 
 W, H = 800, 600
 
-SHOW = textwrap.dedent("""
-    import sys, numpy as np, pygame
-    pygame.display.init()
-    screen = pygame.display.set_mode((%d, %d))
-    y, x = np.mgrid[0:%d, 0:%d]
-    img = np.stack([x %% 256, y %% 256, (x + y) %% 256], -1).astype(np.uint8)
-    img[: %d * 2 // 5] = (120, 170, 230)                     # "sky"
-    pygame.surfarray.blit_array(screen, img.swapaxes(0, 1))
-    pygame.display.flip()
-    print("ready", flush=True)
-    sys.stdin.readline()
-""" % (W, H, H, W, H))
 
-
-def start_xvfb():
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        sys.exit("bench/gta_loop.py needs Xvfb: apt-get install -y xvfb")
-    r, w = os.pipe()
-    proc = subprocess.Popen([exe, "-displayfd", str(w), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(w)
-    got = b""
-    while not got.endswith(b"\n") and select.select([r], [], [], 20)[0]:
-        got += os.read(r, 16)       # Xvfb writes the number, then the newline: keep r open until it exits
-    return proc, ":" + got.decode().strip(), r
-
-
-def show_window(display):
-    env = dict(os.environ, DISPLAY=display, SDL_VIDEO_WINDOW_POS="0,0", PYGAME_HIDE_SUPPORT_PROMPT="1")
-    env.pop("SDL_VIDEODRIVER", None)
-    proc = subprocess.Popen([sys.executable, "-c", SHOW], env=env, text=True, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    assert proc.stdout.readline().strip() == "ready"
-    time.sleep(0.5)
-    return proc
+def test_image() -> np.ndarray:
+    y, x = np.mgrid[0:H, 0:W]
+    img = np.stack([x % 256, y % 256, (x + y) % 256], -1).astype(np.uint8)
+    img[: H * 2 // 5] = (120, 170, 230)                      # "sky", cropped by the gta pre-processing
+    return img
 
 
 def pct(values, q):
@@ -84,12 +50,14 @@ def main():
     from e2e_course.models import PilotNet
     from e2e_course.preprocess import default_config, preprocess
 
+    from e2e_course.gta.xvfb import VirtualScreen, xvfb_path
+
     torch.set_num_threads(args.threads)
-    xvfb, display, xvfb_fd = start_xvfb()
-    win = show_window(display)
-    rows = []
-    try:
-        cap = ScreenCapture(region=(0, 0, W, H), display=display, backend="mss")
+    if xvfb_path() is None:
+        sys.exit("bench/gta_loop.py needs Xvfb: apt-get install -y xvfb")
+    with VirtualScreen(1024, 768) as screen:
+        screen.show(test_image(), (0, 0))
+        cap = ScreenCapture(region=(0, 0, W, H), display=screen.display, backend="mss")
         frame = cap.grab()
         assert frame.shape == (H, W, 3) and frame[0, 0].tolist() == [120, 170, 230], "window not captured"
         mon = {"left": 0, "top": 0, "width": W, "height": H}
@@ -132,12 +100,6 @@ def main():
         pre, mod = stages["preprocess"][10:], stages["model"][10:]
         loop_fps = 1000.0 / float(np.mean(np.diff([t for t, _ in pad.sent[11:]])) * 1000.0)
         assert not backend.pad.stops[:-1], f"watchdog fired: {backend.pad.stops}"
-    finally:
-        win.stdin.close()
-        win.wait(timeout=10)
-        xvfb.terminate()
-        xvfb.wait(timeout=10)
-        os.close(xvfb_fd)
 
     grab_ms = 1000.0 / rgb
     rows = [("capture 800x600, mss raw grab", f"{raw:8.1f} FPS", f"{1000 / raw:6.2f} ms", ""),

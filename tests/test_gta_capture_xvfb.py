@@ -2,12 +2,6 @@
 capture of its region must return exactly those pixels. Never skipped in CI (CI=true): without
 Xvfb there it fails; locally it skips when Xvfb is missing (apt-get install xvfb)."""
 import os
-import select
-import shutil
-import subprocess
-import sys
-import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -16,23 +10,10 @@ from e2e_course.backends.gta import GTABackend
 from e2e_course.drivers.base import ConstantDriver
 from e2e_course.gta.capture import CaptureError, ScreenCapture
 from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
+from e2e_course.gta.xvfb import VirtualScreen, xvfb_path
 from e2e_course.loop import run_episode
 
 WINDOW_POS, WINDOW_SIZE = (100, 50), (320, 240)      # (x, y), (width, height)
-
-SHOW = textwrap.dedent("""
-    import os, sys, time
-    import numpy as np
-    import pygame
-    img = np.load(sys.argv[1])
-    pygame.display.init()
-    screen = pygame.display.set_mode((img.shape[1], img.shape[0]))
-    pygame.surfarray.blit_array(screen, img.swapaxes(0, 1))
-    pygame.display.flip()
-    print("ready", flush=True)
-    while sys.stdin.readline():
-        pass
-""")
 
 
 def known_image(width=WINDOW_SIZE[0], height=WINDOW_SIZE[1]) -> np.ndarray:
@@ -42,70 +23,26 @@ def known_image(width=WINDOW_SIZE[0], height=WINDOW_SIZE[1]) -> np.ndarray:
     return img.astype(np.uint8)
 
 
-def xvfb_path() -> str:
-    exe = shutil.which("Xvfb")
-    if exe is None:
+@pytest.fixture(scope="module")
+def screen():
+    """A private Xvfb server (free display number) with one window showing known_image()."""
+    if xvfb_path() is None:
         if os.environ.get("CI"):
             pytest.fail("CI is set but Xvfb is not installed: .ci/run must `apt-get install -y xvfb`")
         pytest.skip("Xvfb not installed (apt-get install -y xvfb)")
-    return exe
+    with VirtualScreen(1024, 768) as scr:
+        scr.show(known_image(), WINDOW_POS)
+        yield scr
 
 
 @pytest.fixture(scope="module")
-def display():
-    """A private Xvfb server on a free display number (Xvfb picks it: -displayfd)."""
-    read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen([xvfb_path(), "-displayfd", str(write_fd), "-screen", "0", "1024x768x24",
-                             "-nolisten", "tcp"], pass_fds=(write_fd,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write_fd)
-    try:
-        got = b""       # the number, then a newline; read_fd stays open (Xvfb dies if it cannot write)
-        while not got.endswith(b"\n") and select.select([read_fd], [], [], 20)[0]:
-            got += os.read(read_fd, 16)
-        number = got.decode().strip()
-        if not number:
-            pytest.fail("Xvfb did not report a display number within 20 s")
-        yield f":{number}"
-    finally:
-        os.close(read_fd)
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+def display(screen):
+    return screen.display
 
 
 @pytest.fixture(scope="module")
-def window(display, tmp_path_factory):
-    """A pygame window at WINDOW_POS showing known_image(); yields the image."""
-    img = known_image()
-    path = tmp_path_factory.mktemp("img") / "known.npy"
-    np.save(path, img)
-    env = dict(os.environ, DISPLAY=display, SDL_VIDEO_WINDOW_POS="%d,%d" % WINDOW_POS,
-               PYGAME_HIDE_SUPPORT_PROMPT="1")
-    env.pop("SDL_VIDEODRIVER", None)
-    proc = subprocess.Popen([sys.executable, "-c", SHOW, str(path)], env=env, text=True,
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    try:
-        ready, _, _ = select.select([proc.stdout], [], [], 30)
-        if not ready or proc.stdout.readline().strip() != "ready":
-            pytest.fail("the pygame window did not come up under Xvfb")
-        _wait_until_shown(display, img)
-        yield img
-    finally:
-        proc.stdin.close()
-        proc.terminate()
-        proc.wait(timeout=10)
-
-
-def _wait_until_shown(display, img, tries=100):
-    """The X server may paint a moment after flip(): poll (readiness, not a timed assertion)."""
-    with ScreenCapture(region=(*WINDOW_POS, *WINDOW_SIZE), display=display, backend="mss") as cap:
-        for _ in range(tries):
-            if np.array_equal(cap.grab(), img):
-                return
-            time.sleep(0.1)
+def window(screen):
+    return known_image()
 
 
 def test_capture_region_returns_the_window_pixels(display, window):
