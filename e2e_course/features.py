@@ -98,10 +98,14 @@ def compute_features(frames_fn, n: int, features, config, variant: str, axis: in
     c, h, w = vgg_feature_shape(config.output_shape)
     out = np.empty((n, c, h, w), STORE_DTYPE)
     features = features.to(device).eval()
+    if torch.device(device).type == "cpu":   # ~30% faster convs on CPU, same numbers
+        features = features.to(memory_format=torch.channels_last)
     for start in tqdm(range(0, n, batch_size), desc=f"VGG-19 features ({variant})", disable=not progress,
                       unit="batch", leave=False):
         idx = np.arange(start, min(n, start + batch_size))
         x = preprocess_batch(apply_variant(frames_fn(idx), variant, axis), config).to(device)
+        if torch.device(device).type == "cpu":
+            x = x.contiguous(memory_format=torch.channels_last)
         out[idx] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
     return out
 
