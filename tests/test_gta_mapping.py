@@ -231,3 +231,44 @@ def test_find_window_region_exact_title_with_fake_user32():
     u = _FakeUser32({11: ("Grand Theft Auto V", (800, 600), (8, 31)), 12: ("Other", (10, 10), (0, 0))})
     assert find_window_region("Grand Theft Auto V", user32=u) == (8, 31, 800, 600)
     assert find_window_region("Other", user32=u) == (0, 0, 10, 10)
+
+
+def test_gamepad_test_calibration_and_live_view():
+    import io
+    from e2e_course.commands.gamepad_test import format_state, live, run_calibration
+    rest = [0.0, 0.0, -1.0, 0.0, 0.0, -1.0]
+    held = {"stick": [1.0, 0.0, -1.0, 0.0, 0.0, -1.0], "rt": [0.0, 0.0, -1.0, 0.0, 0.0, 1.0],
+            "lt": [0.0, 0.0, 1.0, 0.0, 0.0, -1.0]}
+    frames = []
+    for axes in (held["stick"], held["rt"], held["lt"], rest):
+        frames += [(axes, set())] * 2                     # each step: one poll to settle, one snapshot
+    frames += [(rest, set()), (rest, {9})]                # pause = button 9
+    frames += [(rest, set()), (rest, set()), (rest, {8})]  # quit = button 8
+    js = ScriptedJoystick(frames, name="Test pad")
+    reader = GamepadReader(PadMapping(), joystick=js, pump=js.advance)
+    prompts = []
+    m = run_calibration(reader, confirm=prompts.append, sleep=lambda s: None, say=lambda s: None)
+    assert len(prompts) == 4 and "RIGHT" in prompts[0]
+    assert (m.steering_axis, m.brake_axis, m.throttle_axis, m.pause_button, m.quit_button) == (0, 2, 5, 9, 8)
+    assert m.joystick_name == "Test pad"
+    reader.mapping = m
+    js.frames += [([0.5, 0.0, -1.0, 0.0, 0.0, 0.0], set()), ([0.0] * 6, {8})]
+    out = io.StringIO()
+    n = live(reader, seconds=0, rate=2, out=out, sleep=lambda s: None)     # runs until quit
+    lines = out.getvalue().splitlines()
+    assert n == len(lines) == 2
+    assert lines[0].startswith("axes 0:+0.50") and "steering  +45.7 throttle +29.4" in lines[0]
+    assert "buttons down 8" in lines[1]
+    line = format_state(reader.poll())
+    assert line.startswith("axes 0:+0.00 1:+0.00") and "buttons down 8" in line
+
+
+def test_gamepad_test_without_a_pad_is_a_one_line_error(tmp_path):
+    env = dict(__import__("os").environ, E2E_COURSE_GAMEPAD=str(tmp_path / "pad.json"))
+    r = subprocess.run([sys.executable, "-m", "e2e_course", "gamepad-test", "--seconds", "0.1"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    if "controllers: none" not in r.stdout:
+        pytest.skip("a game controller is connected to this machine")
+    assert r.returncode == 2
+    assert "gamepad-test: error: no game controller found" in r.stderr
+

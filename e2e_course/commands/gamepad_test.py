@@ -87,6 +87,7 @@ def main(args) -> int:
     if args.seconds != 0 or not args.calibrate:
         live(reader, args.seconds)
     if args.save:
+        mapping = PadMapping.from_dict({**mapping.to_dict(), "joystick_name": reader.name})
         path = mapping.save(args.save if args.save is not True else DEFAULT_PATH)
         print(f"mapping saved to {path}: {mapping.to_dict()}")
     return 0
