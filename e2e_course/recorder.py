@@ -104,6 +104,10 @@ class DatasetRecorder(Observer):
             self.manifest.setdefault("settings", {}).update(extra)
         self._buf_frames, self._buf_controls, self._buf_meta = [], [], []
         self._chunks: list[dict] = []          # chunk shards of the series being written
+        for entry in reversed(self.manifest["shards"]):      # a crashed run's chunks get compacted too
+            if not entry["name"].startswith("chunk-"):
+                break
+            self._chunks.insert(0, entry)
         self._episode: dict | None = None
         self._step = 0
 

@@ -235,7 +235,7 @@ class CourseHighwayEnv(HighwayEnv):
         return result
 
     def _is_truncated(self) -> bool:
-        return self.time >= self.config["duration"] or self.ego_station() > self.road.network.length - 300
+        return bool(self.time >= self.config["duration"] or self.ego_station() > self.road.network.length - 300)
 
 
 def register() -> None:

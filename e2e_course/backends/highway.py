@@ -54,7 +54,8 @@ class HighwayBackend:
     name = "highway"
     frame_shape = FRAME_SHAPE
 
-    def __init__(self, scenario: dict | None = None, view: str = "heading", env_id: str = ENV_ID):
+    def __init__(self, scenario: dict | None = None, view: str = "heading", env_id: str = ENV_ID,
+                 render: bool = True):
         if view not in VIEWS:
             raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
         if os.environ.get("SDL_VIDEODRIVER") == "dummy":      # it makes every frame black
@@ -62,7 +63,7 @@ class HighwayBackend:
         if not os.environ.get("XDG_RUNTIME_DIR"):               # silences SDL's warning on headless Linux
             os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="e2e-course-xdg-")
         register()
-        self.view, self.env_id = view, env_id
+        self.view, self.env_id, self.rendering = view, env_id, render
         self.scenario = dict(scenario or {})
         config = {"action": {"type": "ContinuousAction", "steering_range": [-0.05, 0.05],
                              "acceleration_range": [-12.0, 6.0], "speed_range": [0.0, 40.0]},
@@ -199,7 +200,10 @@ class HighwayBackend:
 
     # -- camera -------------------------------------------------------------------------------------
     def render(self) -> np.ndarray:
-        """The frame a camera above the car sees: (66, 232, 3) uint8 RGB."""
+        """The frame a camera above the car sees: (66, 232, 3) uint8 RGB (black with ``render=False``,
+        for tests that only need the driving status)."""
+        if not self.rendering:
+            return np.zeros(FRAME_SHAPE, np.uint8)
         img = self.env.render()
         cw, ch, behind, half = self._crop
         if self.view == "heading":

@@ -107,7 +107,7 @@ class ExpertDriver(Driver):
     def _ensure_target(self, status) -> None:
         """Braking needs a slower car ahead; ask the backend for one if none is near."""
         gap, closing = status.front_gap, status.speed - (status.front_speed or status.speed)
-        if gap is not None and (gap < 50 or (gap < 100 and closing > 4)):
+        if gap is not None and (gap < 60 or (gap < 100 and closing > 4)):
             return
         if hasattr(self.backend, "spawn_vehicle_ahead"):
             for distance in self.rng.uniform(55, min(90, gap or 90), size=4):

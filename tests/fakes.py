@@ -1,0 +1,41 @@
+"""A tiny scripted backend for loop and recorder tests (no simulator)."""
+import numpy as np
+
+from e2e_course.backends.base import DrivingStatus, Observation
+
+
+class LineBackend:
+    """A car on a line: lateral offset integrates steering; fails when |offset| > 3 m."""
+
+    name = "highway"
+    frame_shape = (6, 8, 3)
+    fps = 10.0
+
+    def __init__(self, crash_at_step=None):
+        self.crash_at_step = crash_at_step
+        self.interventions = 0
+
+    def reset(self, seed=None):
+        self.t, self.k, self.lat = 0.0, 0, 0.0
+        return self._obs()
+
+    def step(self, controls):
+        self.k += 1
+        self.t = self.k / self.fps
+        self.lat += controls.steering / 100.0
+        return self._obs()
+
+    def intervene(self):
+        self.interventions += 1
+        self.lat = 0.0
+        return self._obs()
+
+    def _obs(self):
+        frame = np.full(self.frame_shape, self.k % 256, np.uint8)
+        status = DrivingStatus(time=self.t, speed=20.0, distance=20.0 * self.t, lateral_offset=self.lat,
+                               heading_error=0.0, lane_index=1, collided=self.k == self.crash_at_step,
+                               out_of_lane=abs(self.lat) > 3.0)
+        return Observation(frame, status)
+
+    def close(self):
+        pass
