@@ -272,3 +272,43 @@ def test_gamepad_test_without_a_pad_is_a_one_line_error(tmp_path):
     assert r.returncode == 2
     assert "gamepad-test: error: no game controller found" in r.stderr
 
+
+
+class _FakeVX360:
+    """Records the vgamepad.VX360Gamepad calls the adapter makes."""
+
+    def __init__(self):
+        self.calls = []
+
+    def left_joystick(self, x_value, y_value):
+        self.calls.append(("left_joystick", x_value, y_value))
+
+    def left_trigger(self, value):
+        self.calls.append(("left_trigger", value))
+
+    def right_trigger(self, value):
+        self.calls.append(("right_trigger", value))
+
+    def update(self):
+        self.calls.append(("update",))
+
+
+class _FakeVJoy:
+    def __init__(self):
+        self.axes = {}
+
+    def set_axis(self, axis, value):
+        self.axes[axis] = value
+
+
+def test_device_adapters_call_the_libraries_with_the_mapped_values():
+    x = object.__new__(XboxVirtualPad)
+    x.pad = _FakeVX360()
+    x.send(Controls(-50, -30))
+    assert x.pad.calls == [("left_joystick", -16384, 0), ("left_trigger", 128), ("right_trigger", 0), ("update",)]
+    v = object.__new__(VJoyVirtualPad)
+    v.dev, v.axes = _FakeVJoy(), (0x30, 0x32, 0x35)
+    v.send(FULL_BRAKE)
+    assert v.dev.axes == {0x30: 0x4000, 0x32: 0x1, 0x35: 0x8000}
+    v.close()                                   # vJoy keeps values: leave nothing pressed
+    assert v.dev.axes == {0x30: 0x4000, 0x32: 0x1, 0x35: 0x1}

@@ -44,7 +44,8 @@ class GTABackend:
     :class:`~e2e_course.gta.gamepad.GamepadReader` on the person's real pad (for
     takeovers, the start prompt and relaying). ``resize=(width, height)`` shrinks each
     grab (INTER_AREA) before it is stored or seen. ``fps`` paces the loop (the paper ran
-    at 5-10 FPS).
+    at 5-10 FPS). ``vpad`` given by name or as a bare VirtualPad is wrapped in a SafePad
+    that, on close, brakes for ``hold_on_close`` seconds before letting go.
     """
 
     name = "gta"
@@ -53,6 +54,7 @@ class GTABackend:
     def __init__(self, region=None, window: str | None = None, capture=None, vpad=None, human=None,
                  fps: float = 10.0, resize=None, supervisor_key: str | None = "auto",
                  takeover_threshold: float = 0.3, stall_seconds: float = 0.5, brake_seconds: float | None = 3.0,
+                 hold_on_close: float = 1.0,
                  wait_for_start: bool = True, prompt=input, display: str | None = None,
                  capture_backend: str = "auto", clock=time.perf_counter, sleep=time.sleep):
         self.fps = float(fps)
@@ -67,7 +69,8 @@ class GTABackend:
             self.pad = vpad
         else:
             raw = vpad if isinstance(vpad, VirtualPad) else open_virtual_pad(vpad)
-            self.pad = SafePad(raw, stall_seconds=stall_seconds, brake_seconds=brake_seconds)
+            self.pad = SafePad(raw, stall_seconds=stall_seconds, brake_seconds=brake_seconds,
+                               hold_on_close=hold_on_close)
         self.human = human
         self.key = self._supervisor_key(supervisor_key)
         self.takeover_threshold = takeover_threshold

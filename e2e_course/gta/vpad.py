@@ -129,9 +129,9 @@ class VJoyVirtualPad(VirtualPad):
             self.dev.set_axis(axis, value)
 
     def close(self) -> None:
-        reset = getattr(self.dev, "reset", None)
-        if reset is not None:
-            reset()
+        # vJoy keeps the last values after we let go, and its reset() centres every axis
+        # (half throttle and half brake): leave it with nothing pressed instead
+        self.send(NEUTRAL)
 
 
 class MemoryVirtualPad(VirtualPad):
