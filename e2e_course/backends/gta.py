@@ -201,8 +201,9 @@ class GTABackend:
             self.intervention_times.append(self.clock() - self._t0)
         start = self.clock()
         quit_ = False
-        if self.human is None:
-            self.pad.safe_stop("intervention")
+        if self.human is None or self.pad is None:
+            if self.pad is not None:
+                self.pad.safe_stop("intervention")
             self._wait_for_person("Intervention: drive the car back to the lane centre, then press Enter")
         else:
             print(f"intervention ({source}): you drive; hand back with the pause button"
