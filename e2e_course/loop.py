@@ -25,6 +25,7 @@ class EpisodeSummary:
     distance: float = 0.0              # m
     collisions: int = 0
     lane_departures: int = 0
+    driver_failures: int = 0           # e.g. a model that output NaN (it braked and stopped)
     failure_times: list = field(default_factory=list)   # simulated s of each failure
     ended_by: str = "duration"         # duration | failure | backend | driver
     wall_seconds: float = 0.0
@@ -32,7 +33,7 @@ class EpisodeSummary:
 
     @property
     def failures(self) -> int:
-        return self.collisions + self.lane_departures
+        return self.collisions + self.lane_departures + self.driver_failures
 
     @property
     def fps(self) -> float:
@@ -83,7 +84,12 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
             decision = driver.act(obs)
             summary.driver_ms.append((time.perf_counter() - t0) * 1000.0)
             if decision.stop:
+                backend.step(decision.controls)        # the last command (brake, neutral) still reaches the car
                 summary.ended_by = "driver"
+                if decision.failure:
+                    summary.driver_failures += 1
+                    summary.failure_times.append(obs.status.time)
+                    summary.ended_by = "driver_failure"
                 break
             next_obs = backend.step(decision.controls)
             summary.steps += 1

@@ -20,6 +20,7 @@ class DriverOutput:
     strategy: str = "lane_center"
     label: Controls | None = None
     stop: bool = False           # the driver wants the episode to end (quit button, NaN model)
+    failure: bool = False        # ...and that counts as a failure of the driver (NaN model output)
 
     @property
     def target(self) -> Controls:

@@ -1,0 +1,43 @@
+"""``e2e-course drive``: one closed-loop episode with a trained model, optionally saved as video."""
+from __future__ import annotations
+
+
+def run(args) -> int:
+    from ..backends import make_backend
+    from ..drivers.model import ModelDriver
+    from ..evaluate import EVAL_SEED_BASE, TraceObserver, episode_metrics, load_scenario_config
+    from ..loop import run_episode
+    from ..video import VideoObserver, save_video
+    scenario = load_scenario_config(args.scenario_config)
+    if args.backend != "highway":
+        from ..backends import BackendError
+        raise BackendError("drive runs on the highway backend here; for GTA V see notebook 05 "
+                           "(e2e_course.gta.drive_gta)")
+    driver = ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap)
+    backend = make_backend("highway", scenario={**scenario, "duration": args.duration + 5})
+    observers = [TraceObserver()]
+    if args.video:
+        observers.append(VideoObserver(stride=1))
+    summary = run_episode(backend, driver, observers, seed=args.seed if args.seed is not None else EVAL_SEED_BASE,
+                          duration=args.duration, on_failure="reset")
+    m = episode_metrics(summary, observers[0].arrays())
+    print(f"{driver.kind}: drove {m.duration_s:.0f} s, {m.distance_m:.0f} m; first failure at "
+          f"{m.time_to_failure_s:.1f} s; collisions {m.collisions}, lane departures {m.lane_departures}; "
+          f"autonomy {m.autonomy_percent:.1f} %; {m.fps:.0f} FPS")
+    if args.video:
+        path = save_video(observers[1].frames, args.video, fps=backend.fps)
+        print(f"video written to {path}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("drive", help="let a trained model drive one episode (optionally save a video)")
+    p.add_argument("--checkpoint", required=True, metavar="CKPT")
+    p.add_argument("--backend", default="highway")
+    p.add_argument("--video", metavar="OUT", help="out.gif or out.mp4")
+    p.add_argument("--duration", type=float, default=60.0)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--scenario-config", metavar="JSON")
+    p.add_argument("--gain", type=float, default=1.5)
+    p.add_argument("--throttle-cap", type=float, default=0.6)
+    p.set_defaults(func=run)
