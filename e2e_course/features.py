@@ -93,7 +93,7 @@ class FeatureSet:
 def compute_features(frames_fn, n: int, features, config, variant: str, axis: int,
                      batch_size: int = 32, device="cpu", progress: bool = True) -> np.ndarray:
     """Run the frozen conv stack over frames ``frames_fn(indices)`` for ``range(n)``."""
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
     from .preprocess import preprocess_batch
     c, h, w = vgg_feature_shape(config.output_shape)
     out = np.empty((n, c, h, w), STORE_DTYPE)

@@ -150,7 +150,7 @@ def fetch_weights(dest: str | os.PathLike | None = None, timeout: float = 30.0, 
     total = int(response.headers.get("Content-Length") or 0)
 
     def write(f):
-        from tqdm.auto import tqdm
+        from tqdm import tqdm
         h = hashlib.sha256()
         with response, tqdm(total=total or None, unit="B", unit_scale=True, disable=not progress,
                             desc=dest.name, file=sys.stderr) as bar:
