@@ -26,6 +26,7 @@ class EpisodeSummary:
     collisions: int = 0
     lane_departures: int = 0
     driver_failures: int = 0           # e.g. a model that output NaN (it braked and stopped)
+    interventions: int = 0             # a person took over (GTA V, where nothing else is known)
     failure_times: list = field(default_factory=list)   # simulated s of each failure
     ended_by: str = "duration"         # duration | failure | backend | driver
     wall_seconds: float = 0.0
@@ -33,7 +34,7 @@ class EpisodeSummary:
 
     @property
     def failures(self) -> int:
-        return self.collisions + self.lane_departures + self.driver_failures
+        return self.collisions + self.lane_departures + self.driver_failures + self.interventions
 
     @property
     def fps(self) -> float:
@@ -97,10 +98,11 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
                 o.step(obs, decision, next_obs)
             status = next_obs.status
             summary.time, summary.distance = status.time, status.distance
-            failed = status.collided or status.out_of_lane
+            failed = status.collided or status.out_of_lane or status.intervention
             if failed:
                 summary.collisions += int(status.collided)
                 summary.lane_departures += int(status.out_of_lane and not status.collided)
+                summary.interventions += int(status.intervention and not (status.collided or status.out_of_lane))
                 summary.failure_times.append(status.time)
             obs = next_obs
             if next_obs.done:
@@ -109,7 +111,7 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
             if failed and on_failure == "stop":
                 summary.ended_by = "failure"
                 break
-            if failed and on_failure == "reset":
+            if failed and on_failure == "reset" and not status.intervention:   # a person already took over
                 obs = backend.intervene()
     finally:
         summary.wall_seconds = time.perf_counter() - start

@@ -117,9 +117,9 @@ def test_model_driving_sends_controls_and_counts_takeover():
     backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), supervisor_key=None)
     statuses = Statuses()
     model = ConstantDriver(steering=10, throttle=20)
-    summary = run_episode(backend, model, [statuses], max_steps=6)
-    assert summary.steps == 6 and summary.failures == 0
-    flags = [s.extra["intervention"] for _, s in statuses.seen]
+    summary = run_episode(backend, model, [statuses], max_steps=6, on_failure="reset")
+    assert summary.steps == 6 and summary.failures == summary.interventions == 1   # counted, not re-intervened
+    flags = [s.intervention for _, s in statuses.seen]
     assert flags == [False, False, False, True, False, False]
     assert statuses.seen[3][1].extra["intervention_source"] == "takeover"
     assert backend.interventions == 1 and len(backend.intervention_times) == 1
@@ -141,7 +141,8 @@ def test_supervisor_key_intervention_and_quit_ends_episode():
     human = [pad_frame()] * 5 + [pad_frame(buttons={QUIT})] + [pad_frame()] * 5
     backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), supervisor_key=key)
     statuses = Statuses()
-    summary = run_episode(backend, ConstantDriver(0, 10), [statuses], max_steps=50)
+    summary = run_episode(backend, ConstantDriver(0, 10), [statuses], max_steps=50, on_failure="ignore")
+    assert summary.interventions == 1
     sources = [s.extra["intervention_source"] for _, s in statuses.seen]
     assert sources[:2] == [None, "key"]            # F8 pressed on the 2nd step; F8 again handed back
     assert backend.interventions == 1

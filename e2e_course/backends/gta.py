@@ -15,8 +15,9 @@ counts instead are **interventions**: the supervising person presses the supervi
 (F8, Windows) or the pad's intervene button, or simply takes the real pad (a stick or
 trigger moved past ``takeover_threshold``). The person then drives, relayed through the
 virtual pad, until they hand back (the same key or button again, or the pad's pause
-button). The step that ends with an intervention has ``status.extra["intervention"] =
-True`` (and ``status.intervention`` where :class:`DrivingStatus` has that field).
+button). The step that ends with an intervention has ``status.intervention = True``
+(``extra["intervention_source"]`` says key, button or takeover); the loop counts it as a
+failure for the autonomy metric.
 """
 from __future__ import annotations
 
@@ -127,9 +128,8 @@ class GTABackend:
         obs.done = done
         if done and self.pad is not None:
             self.pad.safe_stop("quit")
-        obs.status.extra.update(intervention=intervention, intervention_source=source)
-        if "intervention" in DrivingStatus.__dataclass_fields__:
-            obs.status.intervention = intervention
+        obs.status.extra.update(intervention_source=source)
+        obs.status.intervention = intervention
         return obs
 
     def intervene(self) -> Observation:
