@@ -5,16 +5,24 @@ from __future__ import annotations
 def run(args) -> int:
     from ..backends import make_backend
     from ..drivers.model import ModelDriver
-    from ..evaluate import EVAL_SEED_BASE, TraceObserver, episode_metrics, load_scenario_config
+    from ..evaluate import load_scenario_config
+    scenario = load_scenario_config(args.scenario_config)
+    driver = ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap)
+    if args.backend == "gta":       # the game: the virtual pad drives, the person supervises on the real pad
+        from ..gta.gamepad import GamepadReader
+        backend = make_backend("gta", window=args.window, vpad="auto", human=GamepadReader(), fps=args.fps)
+    else:
+        backend = make_backend(args.backend, scenario={**scenario, "duration": args.duration + 5})
+    try:
+        return _drive(args, driver, backend)
+    finally:
+        backend.close()
+
+
+def _drive(args, driver, backend) -> int:
+    from ..evaluate import EVAL_SEED_BASE, TraceObserver, episode_metrics
     from ..loop import run_episode
     from ..video import VideoObserver, save_video
-    scenario = load_scenario_config(args.scenario_config)
-    if args.backend != "highway":
-        from ..backends import BackendError
-        raise BackendError("drive runs on the highway backend here; for GTA V see notebook 05 "
-                           "(e2e_course.gta.drive_gta)")
-    driver = ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap)
-    backend = make_backend("highway", scenario={**scenario, "duration": args.duration + 5})
     observers = [TraceObserver()]
     if args.video:
         observers.append(VideoObserver(stride=1))
@@ -33,7 +41,9 @@ def run(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("drive", help="let a trained model drive one episode (optionally save a video)")
     p.add_argument("--checkpoint", required=True, metavar="CKPT")
-    p.add_argument("--backend", default="highway")
+    p.add_argument("--backend", default="highway", choices=["highway", "gta"])
+    p.add_argument("--window", default="Grand Theft Auto V", help="window title to capture (gta)")
+    p.add_argument("--fps", type=float, default=10.0, help="control rate in the game (gta)")
     p.add_argument("--video", metavar="OUT", help="out.gif or out.mp4")
     p.add_argument("--duration", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=None)
