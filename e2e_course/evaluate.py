@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -121,6 +121,17 @@ def aggregate(episodes: list[EpisodeMetrics]) -> dict:
         "model_latency_ms_p95": float(np.median(lat_p95)) if lat_p95 else math.nan,
         "per_episode": [asdict(e) for e in episodes],
     }
+
+
+def finite_json(obj):
+    """``obj`` with NaN/inf floats replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
 
 
 def held_out_seeds(n: int, seed: int = EVAL_SEED_BASE) -> list[int]:

@@ -6,8 +6,9 @@ stage leaves its result in ``--out`` and is skipped (or resumed) when the comman
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
+
+import numpy as np
 
 from .presets import get_preset
 from .recorder import atomic_write_json
@@ -45,7 +46,7 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     from .drivers import ConstantDriver
     from .drivers.expert import ExpertDriver
     from .drivers.model import ModelDriver
-    from .evaluate import EVAL_SEED_BASE, evaluate
+    from .evaluate import EVAL_SEED_BASE, evaluate, finite_json
     from .report import write_report
     from .train import load_history, train
     p = get_preset(preset)
@@ -96,14 +97,14 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
                          progress=progress, keep_traces=True, desc=f"evaluate {name}")
             t = m.pop("traces")[0]
             m["first_trace"] = {k: v.tolist() for k, v in t.items()}
-            atomic_write_json(path, _finite(m))
+            atomic_write_json(path, finite_json(m))
         metrics[name] = m
-        traces[name] = {k: __import__("numpy").asarray(v, float) for k, v in m["first_trace"].items()}
+        traces[name] = {k: np.asarray(v, float) for k, v in m["first_trace"].items()}
         log(f"      {name:9s} median TTF {m['median_time_to_failure_s']:.1f} s, autonomy {m['autonomy_percent']:.1f} %, "
             f"collisions {m['collisions']}, departures {m['lane_departures']}")
     combined = {"preset": p.name, "drivers": {k: {kk: vv for kk, vv in v.items() if kk != "first_trace"}
                                               for k, v in metrics.items()}, "training": training, "notes": notes}
-    atomic_write_json(out / "metrics.json", _finite(combined))
+    atomic_write_json(out / "metrics.json", finite_json(combined))
 
     log("[4/4] report")
     histories = {kind: load_history(out / kind) for kind in training}
@@ -113,13 +114,3 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     report = write_report(out, info, histories, metrics, traces, notes)
     log(f"      {report}")
     return combined
-
-
-def _finite(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj

@@ -10,18 +10,11 @@ DRIVER_COLOURS = {"pilotnet": "tab:blue", "vgg19": "tab:orange", "expert": "tab:
 
 def _plt():
     import matplotlib
-    if matplotlib.get_backend().lower() not in ("agg",) and not _interactive():
-        matplotlib.use("Agg")
+    from .notebook import _in_notebook
+    if matplotlib.get_backend().lower() != "agg" and not _in_notebook():
+        matplotlib.use("Agg")        # a command-line run writes PNGs and never needs a screen
     import matplotlib.pyplot as plt
     return plt
-
-
-def _interactive() -> bool:
-    try:
-        from IPython import get_ipython
-        return get_ipython() is not None
-    except ImportError:
-        return False
 
 
 def plot_loss_curves(histories: dict, ax=None):

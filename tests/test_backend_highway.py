@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 from e2e_course.backends import BackendError, make_backend
 from e2e_course.backends.highway import FRAME_SHAPE, HighwayBackend
 from e2e_course.controls import Controls
-from e2e_course.scenario import ENV_ID, CourseHighwayEnv, build_course, register
+from e2e_course.scenario import ENV_ID, build_course, register
 
 
 def test_course_env_passes_gymnasium_checker():

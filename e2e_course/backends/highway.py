@@ -109,7 +109,7 @@ class HighwayBackend:
 
     def intervene(self) -> Observation:
         """Put the ego back on its lane centre, aligned and uncrashed (a safety driver's takeover)."""
-        v, net = self.u.vehicle, self.u.road.network
+        v = self.u.vehicle
         index, lane, s = self._reference_lane()
         v.position = lane.position(s, 0)
         v.heading = lane.heading_at(s)

@@ -1,9 +1,6 @@
 """``e2e-course evaluate``: closed-loop metrics for a checkpoint or a baseline driver (notebook 04)."""
 from __future__ import annotations
 
-import json
-import math
-
 from ..drivers.model import ModelMismatchError
 from ..evaluate import EVAL_SEED_BASE, ScenarioConfigError
 
@@ -15,22 +12,11 @@ def make_driver(args):
     from ..drivers.expert import ExpertDriver
     from ..drivers.model import ModelDriver
     if args.checkpoint:
-        from ..checkpoint import CheckpointError  # noqa: F401  (printed as a user error by the train module)
         return ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap,
                            device=args.device)
     if args.driver == "expert":
         return ExpertDriver(mix="100,0,0", seed=args.seed)
     return ConstantDriver(0.0, args.constant_throttle)
-
-
-def _clean(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    return obj
 
 
 def summary_line(name: str, m: dict) -> str:
@@ -43,7 +29,7 @@ def summary_line(name: str, m: dict) -> str:
 
 def run(args) -> int:
     from ..backends import make_backend
-    from ..evaluate import evaluate, load_scenario_config
+    from ..evaluate import evaluate, finite_json, load_scenario_config
     from ..recorder import atomic_write_json
     from pathlib import Path
     if not args.checkpoint and not args.driver:
@@ -62,7 +48,7 @@ def run(args) -> int:
               "settings": {"episodes": args.episodes, "seed": args.seed, "duration_s": duration,
                            "scenario": scenario, "checkpoint": args.checkpoint, "steering_gain": args.gain,
                            "throttle_cap": args.throttle_cap}}
-    atomic_write_json(out, _clean(result))
+    atomic_write_json(out, finite_json(result))
     print(summary_line(name, metrics))
     print(f"metrics written to {out}")
     return 0
