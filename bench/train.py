@@ -5,7 +5,7 @@
 2. VGG-19 head training for the same epochs and frames: rerunning the frozen convs every
    epoch against cached features (cold = the one-time cache build included; warm = cache hit).
 
-    nice python bench/train.py [--data DIR] [--frames 96] [--epochs 5] [--device cpu]
+    nice python bench/train.py [--data DIR] [--frames N] [--epochs 5] [--device cpu]
 
 Uses datasets/sample when present, else a synthetic dataset in a temp folder. VGG-19 runs with
 random conv filters (no ImageNet weights here): speed does not depend on the weight values.
@@ -78,7 +78,7 @@ def main(argv=None) -> None:
     from e2e_course.train import pick_device, train
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", help="dataset folder (default datasets/sample, else synthetic)")
-    p.add_argument("--frames", type=int, default=96, help="training frames (validation gets a quarter)")
+    p.add_argument("--frames", type=int, help="cap on training frames (validation: a quarter); default all")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--device")
@@ -88,12 +88,13 @@ def main(argv=None) -> None:
     tmp = Path(tempfile.mkdtemp(prefix="e2e-bench-"))
     sample = Path(__file__).resolve().parents[1] / "datasets" / "sample"
     data = Path(a.data) if a.data else sample if (sample / "manifest.json").exists() else \
-        synthetic_dataset(tmp / "data", int(a.frames * 1.5))
+        synthetic_dataset(tmp / "data", int((a.frames or 96) * 1.5))
     common = dict(preset="quick", epochs=a.epochs, batch_size=a.batch_size, patience=a.epochs + 1,
-                  train_frames=a.frames, val_frames=max(8, a.frames // 4), balance_config=None,
+                  train_frames=a.frames or 10**9, val_frames=max(8, a.frames // 4) if a.frames else 10**9,
+                  balance_config=None,
                   device=dev, progress=False, log=None)
     print(f"data: {data} | device: {dev} | torch threads: {torch.get_num_threads()} | "
-          f"{a.frames} train frames, {a.epochs} epochs, batch {a.batch_size}")
+          f"{a.epochs} epochs, batch {a.batch_size}")
 
     rows = []
     rate = pilotnet_step_rate(dev)
@@ -112,14 +113,16 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     warm = train(data, "vgg19", tmp / "warm", **kw)
     t_warm = time.perf_counter() - t0
-    n = rerun.info["train_frames"]
+    n = rerun.info["train_frames"] + rerun.info["val_frames"]   # frames through the model per epoch
+    print(f"frames: {rerun.info['train_frames']} train, {rerun.info['val_frames']} validation "
+          "(flip variant cached for the train frames)")
     ep = lambda res: sum(h["train_seconds"] + h["val_seconds"] for h in res.history)  # noqa: E731
     rows += [(f"VGG-19 head, frozen convs rerun every epoch ({a.epochs} epochs)", t_rerun, n * a.epochs / ep(rerun)),
              (f"VGG-19 head, cached features, cold (build {cold.feature_seconds:.1f} s + epochs)", t_cold,
               n * a.epochs / ep(cold)),
              ("VGG-19 head, cached features, warm (cache hit)", t_warm, n * a.epochs / ep(warm))]
 
-    print(f"\n{'what':68} {'seconds':>9} {'images/s':>10}")
+    print(f"\n{'what (VGG-19 images/s: train + validation frames per epoch time)':68} {'seconds':>9} {'images/s':>10}")
     for name, s, ips in rows:
         print(f"{name:68} {'' if s is None else f'{s:9.1f}':>9} {ips:10.0f}")
     per_rerun, per_head = ep(rerun) / a.epochs, ep(warm) / a.epochs

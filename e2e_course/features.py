@@ -63,18 +63,21 @@ def variant_labels(labels: np.ndarray, variant: str) -> np.ndarray:
 
 
 def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str,
-              variant: str, axis: int) -> str:
+              variant: str, axis: int, indices=None) -> str:
     material = {"format": FORMAT_VERSION, "dataset": manifest_hash, "frames": int(n_frames),
                 "preprocess": preprocess, "weights": weights_identity, "variant": variant,
-                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": "vgg19.features"}
+                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": "vgg19.features",
+                "indices": None if indices is None else hashlib.sha256(np.asarray(indices, "<i8").tobytes()).hexdigest()}
     return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()[:20]
 
 
 @dataclass
 class FeatureSet:
-    """Cached features: ``arrays[variant]`` is (N, 512, 2, 6) float16 (memory-mapped)."""
+    """Cached features: ``arrays[variant]`` is (M, 512, 2, 6) float16 (memory-mapped), one row
+    per frame of ``index[variant]`` (sorted global frame indices; ``None`` = every frame)."""
 
     arrays: dict
+    index: dict
     paths: dict
     hits: dict                       # variant -> True (read from disk) / False (computed)
     seconds: float = 0.0             # time spent computing (0 on a full hit)
@@ -84,37 +87,58 @@ class FeatureSet:
     def all_hit(self) -> bool:
         return all(self.hits.values())
 
+    def rows(self, variant: str, frames) -> np.ndarray:
+        """Row numbers in ``arrays[variant]`` of global frame indices ``frames``."""
+        frames = np.asarray(frames, np.int64)
+        index = self.index[variant]
+        if index is None:
+            return frames
+        rows = np.searchsorted(index, frames)
+        if len(frames) and (rows.max() >= len(index) or not np.array_equal(index[rows], frames)):
+            raise FeatureCacheError(f"variant {variant!r} was computed for {len(index)} frames only; "
+                                    "some requested frames are not among them")
+        return rows
+
+    def get(self, variant: str, frames) -> np.ndarray:
+        return self.arrays[variant][self.rows(variant, frames)]
+
     def report(self) -> str:
         parts = [f"{v}: {'hit' if h else 'miss (computed)'}" for v, h in self.hits.items()]
         return "feature cache " + ", ".join(parts) + (f"; {self.seconds:.1f} s computing" if self.seconds else "")
 
 
 @torch.inference_mode()
-def compute_features(frames_fn, n: int, features, config, variant: str, axis: int,
+def compute_features(frames_fn, indices, features, config, variant: str, axis: int,
                      batch_size: int = 32, device="cpu", progress: bool = True) -> np.ndarray:
-    """Run the frozen conv stack over frames ``frames_fn(indices)`` for ``range(n)``."""
+    """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``."""
     from tqdm import tqdm
     from .preprocess import preprocess_batch
+    indices = np.asarray(indices, np.int64)
     c, h, w = vgg_feature_shape(config.output_shape)
-    out = np.empty((n, c, h, w), STORE_DTYPE)
+    out = np.empty((len(indices), c, h, w), STORE_DTYPE)
     features = features.to(device).eval()
     if torch.device(device).type == "cpu":   # ~30% faster convs on CPU, same numbers
         features = features.to(memory_format=torch.channels_last)
-    for start in tqdm(range(0, n, batch_size), desc=f"VGG-19 features ({variant})", disable=not progress,
-                      unit="batch", leave=False):
-        idx = np.arange(start, min(n, start + batch_size))
-        x = preprocess_batch(apply_variant(frames_fn(idx), variant, axis), config).to(device)
+    for start in tqdm(range(0, len(indices), batch_size), desc=f"VGG-19 features ({variant})",
+                      disable=not progress, unit="batch", leave=False):
+        rows = slice(start, start + batch_size)
+        x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant, axis), config).to(device)
         if torch.device(device).type == "cpu":
             x = x.contiguous(memory_format=torch.channels_last)
-        out[idx] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
+        out[rows] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
     return out
 
 
 def cached_features(ds, features, config, weights_identity: str, variants=("original", "flip"),
-                    cache_dir: str | os.PathLike | None = None, batch_size: int = 32, device="cpu",
-                    progress: bool = True, log=print) -> FeatureSet:
-    """Features of every frame of dataset ``ds`` for each variant: read from the cache, or
-    computed with ``features`` (the frozen conv stack) and saved (atomic, no pickle)."""
+                    cache_dir: str | os.PathLike | None = None, augment_indices=None, batch_size: int = 32,
+                    device="cpu", progress: bool = True, log=print) -> FeatureSet:
+    """Features of dataset ``ds`` for each variant: read from the cache, or computed with
+    ``features`` (the frozen conv stack) and saved (atomic, no pickle).
+
+    ``original`` always covers every frame (training and validation read it); the augmented
+    variants cover ``augment_indices`` (the training frames; default every frame), so
+    validation frames are never pushed through the convs for augmentations nobody reads.
+    """
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     try:
         cache_dir.mkdir(parents=True, exist_ok=True)
@@ -122,28 +146,32 @@ def cached_features(ds, features, config, weights_identity: str, variants=("orig
         raise FeatureCacheError(f"{cache_dir}: feature cache folder cannot be created ({exc.strerror or exc})") from None
     axis = lateral_axis(ds.manifest.get("backend", "highway"))
     mhash, pre = dataset_hash(ds.manifest), config.to_dict()
-    expected = (len(ds), *vgg_feature_shape(config.output_shape))
-    arrays, paths, hits, seconds = {}, {}, {}, 0.0
+    subset = None if augment_indices is None else np.unique(np.asarray(augment_indices, np.int64))
+    if subset is not None and len(subset) and (subset[0] < 0 or subset[-1] >= len(ds)):
+        raise FeatureCacheError(f"augment_indices must lie in 0..{len(ds) - 1}")
+    arrays, index, paths, hits, seconds = {}, {}, {}, {}, 0.0
     for variant in variants:
         if variant not in VARIANTS:
             raise FeatureCacheError(f"unknown feature variant {variant!r}; expected one of {VARIANTS}")
-        key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis)
+        idx = None if variant == "original" else subset
+        frames = np.arange(len(ds)) if idx is None else idx
+        key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis, idx)
         path = cache_dir / f"vgg19-{variant}-{key}.npy"
-        arr = _read(path, expected, log)
+        arr = _read(path, (len(frames), *vgg_feature_shape(config.output_shape)), log)
         hits[variant] = arr is not None
         if arr is None:
             t0 = time.perf_counter()
-            data = compute_features(ds.frames_at, len(ds), features, config, variant, axis,
+            data = compute_features(ds.frames_at, frames, features, config, variant, axis,
                                     batch_size, device, progress)
             seconds += time.perf_counter() - t0
             atomic_save_npy(path, data)
             atomic_write_json(path.with_suffix(".json"), {
                 "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant,
-                "preprocess": pre, "weights": weights_identity, "shape": list(expected),
-                "dtype": np.dtype(STORE_DTYPE).name, "seconds": seconds})
+                "rows": len(frames), "subset": idx is not None, "preprocess": pre, "weights": weights_identity,
+                "shape": list(data.shape), "dtype": np.dtype(STORE_DTYPE).name, "seconds": seconds})
             arr = np.load(path, mmap_mode="r", allow_pickle=False)
-        arrays[variant], paths[variant] = arr, path
-    fs = FeatureSet(arrays, paths, hits, seconds, {"dataset_hash": mhash, "weights": weights_identity})
+        arrays[variant], index[variant], paths[variant] = arr, idx, path
+    fs = FeatureSet(arrays, index, paths, hits, seconds, {"dataset_hash": mhash, "weights": weights_identity})
     if log:
         log(fs.report())
     return fs

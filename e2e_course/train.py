@@ -109,6 +109,7 @@ class _FeatureBatches:
         self.p = p / p.sum()
         self.batch_size, self.seed, self.device = batch_size, seed, device
         self.arrays = {v: np.asarray(fs.arrays[v]) for v in self.names}   # into RAM (1 GB/variant at paper scale)
+        self.rows = {v: fs.rows(v, self.indices) for v in self.names}       # frame k -> its row per variant
 
     def epoch(self, epoch: int, shuffle: bool = True):
         rng = np.random.default_rng([self.seed, epoch])
@@ -122,7 +123,7 @@ class _FeatureBatches:
             for j, name in enumerate(self.names):
                 m = var == j
                 if m.any():
-                    x[m] = self.arrays[name][idx[m]]
+                    x[m] = self.arrays[name][self.rows[name][k[m]]]
                     if "flip" in name:
                         y[m, 0] *= -1
             yield torch.from_numpy(x).to(self.device), torch.from_numpy(y).to(self.device)
@@ -240,7 +241,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
     if model_kind == "vgg19" and feature_cache:
         from .features import cached_features
         fs = cached_features(ds, model.features, config, weights_info.identity, variants, cache_dir,
-                             device=dev, progress=progress, log=log)
+                             augment_indices=train_idx, device=dev, progress=progress, log=log)
         feature_seconds = fs.seconds
         train_batches = _FeatureBatches(fs, labels, train_idx, _variant_probabilities(variants, augmenter),
                                         batch_size, seed, dev)
@@ -326,7 +327,8 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
         meta = make_meta(model, config.to_dict(), mhash, epoch, val_loss,
                          weights=weights_info.identity if weights_info else None,
                          weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
-                         val_rmse_steering=rmse_s, val_rmse_throttle=rmse_t, preset=preset.name)
+                         val_rmse_steering=rmse_s, val_rmse_throttle=rmse_t, preset=preset.name,
+                         frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"))
         if improved:
             save_checkpoint(best_path, model, meta)
         early = bad_epochs >= patience and epoch < epochs

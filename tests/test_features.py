@@ -70,7 +70,7 @@ def test_hit_after_miss_and_values(ds, tmp_path):
     frames = ds.frames_at([0, 1])
     flipped = np.stack([flip(f, np.zeros(2, np.float32), axis=0)[0] for f in frames])
     np.testing.assert_array_equal(apply_variant(frames, "flip", 0), flipped)
-    direct = compute_features(lambda i: flipped[i], 2, stand_in(), cfg, "original", 0, progress=False)
+    direct = compute_features(lambda i: flipped[i], [0, 1], stand_in(), cfg, "original", 0, progress=False)
     np.testing.assert_array_equal(b.arrays["flip"][:2], direct)
     assert not np.array_equal(b.arrays["flip"][:2], b.arrays["original"][:2])
 
@@ -91,6 +91,20 @@ def test_invalidation(ds, tmp_path):
     fixed = cached_features(ds, stand_in(), cfg, "w1", variants=("original",), cache_dir=c, progress=False,
                             log=logs.append)
     assert not fixed.all_hit and "unreadable" in logs[0]
+
+
+def test_augmented_variants_for_training_frames_only(ds, tmp_path):
+    cfg, train = config_for_dataset(ds), np.array([1, 3, 3, 5])
+    fs = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
+    assert fs.arrays["original"].shape[0] == len(ds) and fs.arrays["flip"].shape[0] == 3
+    full = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "full", progress=False, log=None)
+    np.testing.assert_array_equal(fs.get("flip", [3, 5, 1]), full.get("flip", [3, 5, 1]))
+    with pytest.raises(FeatureCacheError, match="computed for 3 frames only"):
+        fs.rows("flip", [0])
+    # the same subset again is a hit; another subset is a miss for the augmented variant only
+    again = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
+    other = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=[2], progress=False, log=None)
+    assert again.all_hit and other.hits == {"original": True, "flip": False}
 
 
 def test_variant_labels_and_errors(ds, tmp_path):

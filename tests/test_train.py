@@ -82,6 +82,7 @@ def test_pilotnet_learns_and_writes_the_run(data, tmp_path):
     # the best checkpoint drives: its own pre-processing, same numbers as the trained model
     model, meta = load_model(r.best_checkpoint)
     assert meta["epoch"] == r.best_epoch and meta["val_loss"] == pytest.approx(r.best_val_loss)
+    assert meta["frame_shape"] == [66, 232, 3] and meta["backend"] == "highway"
     from e2e_course.dataset import open_dataset
     frame = open_dataset(data).frame(0)
     with torch.no_grad():
