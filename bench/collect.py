@@ -1,6 +1,6 @@
 """Collection speed, side by side in one run (issue 2; notebook 01 quotes it).
 
-    nice python bench/collect.py [--steps 150] [--rounds 4] [--vehicles 20] [--view heading]
+    nice python bench/collect.py [--steps 120] [--rounds 4] [--vehicles 20] [--view heading]
 
 On the course scenario, same config and resolution for all four:
 
@@ -11,7 +11,8 @@ On the course scenario, same config and resolution for all four:
 3. expert: the closed loop, ``run_episode`` with the scripted expert, nothing written (its
    braking strategy adds cars ahead, so traffic differs a little from the constant action);
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
-   fsync, compaction at the end).
+   fsync, compaction at the end). For 3 and 4 the clock includes the reset inside run_episode
+   (about 50 ms per run), so they are measured slightly pessimistically.
 
 Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
 reversed every other round) so that a noisy machine affects each alike; the table shows medians
@@ -94,7 +95,7 @@ def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, flo
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=150, help="steps per run (15 per simulated second)")
+    ap.add_argument("--steps", type=int, default=120, help="steps per run (15 per simulated second)")
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
     ap.add_argument("--view", default="heading", choices=["heading", "world"])
