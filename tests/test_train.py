@@ -59,7 +59,7 @@ def make_dataset(root, episodes, steps):
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return make_dataset(tmp_path_factory.mktemp("ds") / "lines", episodes=4, steps=40)
+    return make_dataset(tmp_path_factory.mktemp("ds") / "lines", episodes=4, steps=25)
 
 
 FAST = dict(preset="quick", batch_size=32, progress=False, log=None)
