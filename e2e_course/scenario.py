@@ -85,9 +85,12 @@ class CourseRoadNetwork(RoadNetwork):
 def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_in: float = 300.0,
                  curves: bool = True, speed_limit: float = 30.0) -> CourseRoadNetwork:
     """The course road: a lead-in straight then ``cycles`` repetitions of COURSE_CYCLE."""
-    c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
-    line_types = ([[c, c]] if lanes == 1 else
-                  [[c, s]] + [[n, s]] * (lanes - 2) + [[n, c]])
+    def line_types(c):
+        s, n = LineType.STRIPED, LineType.NONE
+        return [[c, c]] if lanes == 1 else [[c, s]] + [[n, s]] * (lanes - 2) + [[n, c]]
+    # CONTINUOUS_LINE draws one straight segment per lane: right for straights, wrong for arcs,
+    # where CONTINUOUS (drawn as many short pieces) follows the curve.
+    straight_lines, arc_lines = line_types(LineType.CONTINUOUS_LINE), line_types(LineType.CONTINUOUS)
     net = CourseRoadNetwork()
     p, heading = np.zeros(2), 0.0
     plan = [("S", lead_in)] + list(COURSE_CYCLE) * cycles
@@ -98,7 +101,7 @@ def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_
         if piece[0] == "S":
             end = p + piece[1] * np.array([np.cos(heading), np.sin(heading)])
             seg = [StraightLane(p + i * lane_width * normal, end + i * lane_width * normal,
-                                width=lane_width, line_types=line_types[i], speed_limit=speed_limit)
+                                width=lane_width, line_types=straight_lines[i], speed_limit=speed_limit)
                    for i in range(lanes)]
             new_heading = heading
         else:
@@ -109,7 +112,7 @@ def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_
             centre = p + sign * radius * normal
             start = heading - np.pi / 2 if right else heading + np.pi / 2
             seg = [CircularLane(centre, radius - sign * i * lane_width, start, start + sign * delta,
-                                clockwise=right, width=lane_width, line_types=line_types[i],
+                                clockwise=right, width=lane_width, line_types=arc_lines[i],
                                 speed_limit=speed_limit) for i in range(lanes)]
             new_heading = heading + sign * delta
             end = seg[0].position(seg[0].length, 0)

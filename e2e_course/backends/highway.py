@@ -213,7 +213,9 @@ class HighwayBackend:
             # output (u, v) -> source: ego + R(theta) @ (u - behind, v - half)
             m = np.array([[c, -s, ex - c * behind + s * half],
                           [s, c, ey - s * behind - c * half]], dtype=np.float64)
-            img = cv2.warpAffine(img, m, (cw, ch), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            if not img.flags.c_contiguous and img.transpose(1, 0, 2).flags.c_contiguous:
+                img, m = img.transpose(1, 0, 2), m[::-1]   # pygame's array is transposed: warp it as stored (7x faster)
+            img = cv2.warpAffine(img, np.ascontiguousarray(m), (cw, ch), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                  borderMode=cv2.BORDER_CONSTANT, borderValue=(100, 100, 100))
         h, w, _ = FRAME_SHAPE
         return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)

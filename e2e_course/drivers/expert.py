@@ -107,11 +107,12 @@ class ExpertDriver(Driver):
     def _ensure_target(self, status) -> None:
         """Braking needs a slower car ahead; ask the backend for one if none is near."""
         gap, closing = status.front_gap, status.speed - (status.front_speed or status.speed)
-        if gap is not None and (gap < 60 or (gap < 100 and closing > 4)):
-            return
+        if gap is not None and ((gap < 60 and closing > 2) or (gap < 100 and closing > 4)):
+            return                     # a slower car is already ahead: brake behind that one
         if hasattr(self.backend, "spawn_vehicle_ahead"):
-            for distance in self.rng.uniform(55, min(90, gap or 90), size=4):
-                if self.backend.spawn_vehicle_ahead(distance, status.speed - self.rng.uniform(8, 12)):
+            for distance in self.rng.uniform(55, 90, size=4):
+                slower = max(status.speed - self.rng.uniform(8, 12), 14.0)    # no stop-and-go jams
+                if self.backend.spawn_vehicle_ahead(distance, slower):
                     return
 
     # -- control laws ----------------------------------------------------------------------------
@@ -140,15 +141,19 @@ class ExpertDriver(Driver):
         if s.lateral_offset is None:
             raise ValueError("the expert needs ground-truth lane state (a highway-env backend)")
         t = s.time
-        if t >= self.until or (self.strategy == "recovery" and self.phase == "done"):
+        if self.strategy == "recovery" and self.phase == "drift" and t >= self.until:
+            self.phase, self.until = "recover", t + 5.0       # a drift that ran out of time still recovers
+        elif t >= self.until or (self.strategy == "recovery" and self.phase == "done"):
             self._next_segment(t, s)
 
         corrective = self.lateral_law(s, 0.0)
         wanted_steer, label_steer = corrective, None
         speed_wanted, headway = self.cruise, 1.4
         if self.strategy == "recovery":
-            if self.phase == "drift":
-                wanted_steer = corrective * 0.2 + self.drift_sign * self.drift_bias
+            if self.phase == "drift":      # drift out to just past the marking, at any speed
+                road = WHEELBASE * (s.curvature or 0.0) / self.steering_range * 100.0   # what the curve needs
+                outward = self.lateral_law(s, self.drift_sign * (self.drift_limit + 0.6)) - road
+                wanted_steer = road + float(np.clip(outward, -self.drift_bias, self.drift_bias))
                 label_steer = corrective
                 if abs(s.lateral_offset) >= self.drift_limit or t >= self.until:
                     self.phase, self.until = "recover", t + 5.0
