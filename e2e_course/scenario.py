@@ -237,6 +237,20 @@ class CourseHighwayEnv(HighwayEnv):
             self._maintain_traffic()
         return result
 
+    def render(self):
+        """Draw only the segments around the ego: highway-env draws every lane of the network on
+        every frame, which on a 164-lane course is most of the render time. Pixels are identical
+        (segments are >= 300 m long; the view spans less than 100 m)."""
+        net: CourseRoadNetwork = self.road.network if self.road else None
+        if net is None or not getattr(net, "segments", None) or self.vehicle is None:
+            return super().render()
+        full, k = net.graph, net.segment_of(self.vehicle.lane_index)
+        net.graph = {a: full[a] for a, _ in net.segments[max(k - 1, 0):k + 2]}
+        try:
+            return super().render()
+        finally:
+            net.graph = full
+
     def _is_truncated(self) -> bool:
         return bool(self.time >= self.config["duration"] or self.ego_station() > self.road.network.length - 300)
 

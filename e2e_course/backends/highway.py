@@ -82,6 +82,11 @@ class HighwayBackend:
             config.update(screen_width=w * s, screen_height=h * s, centering_position=[behind / (w * s), 0.5])
         self.env = gym.make(env_id, render_mode="rgb_array", config=config)
         self.u = self.env.unwrapped
+        # The backend reads the simulator state, never the gym observation: skip building it
+        # (highway-env's Kinematics observation goes through pandas, about 5 ms a step).
+        space = self.u.observation_space
+        blank = np.zeros(space.shape, space.dtype)
+        self.u.observation_type.observe = lambda: blank
         self.fps = float(config["policy_frequency"])
         self.acc_range = config["action"]["acceleration_range"]
         self.steer_range = config["action"]["steering_range"][1]
