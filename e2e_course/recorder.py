@@ -40,8 +40,9 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: Path, writer) -> None:
-    """Write via ``writer(fileobj)`` to a temp file beside ``path``, fsync, then rename."""
+def atomic_write_bytes(path: Path, writer, sync_dir: bool = True) -> None:
+    """Write via ``writer(fileobj)`` to a temp file beside ``path``, fsync, then rename
+    (``sync_dir=False`` leaves the folder's fsync to the caller, once for several files)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -57,11 +58,12 @@ def atomic_write_bytes(path: Path, writer) -> None:
         except OSError:
             pass
         raise
-    _fsync_dir(path.parent)
+    if sync_dir:
+        _fsync_dir(path.parent)
 
 
-def atomic_save_npy(path: Path, array: np.ndarray) -> None:
-    atomic_write_bytes(path, lambda f: np.save(f, array, allow_pickle=False))
+def atomic_save_npy(path: Path, array: np.ndarray, sync_dir: bool = True) -> None:
+    atomic_write_bytes(path, lambda f: np.save(f, array, allow_pickle=False), sync_dir)
 
 
 def atomic_write_json(path: Path, obj) -> None:
@@ -190,9 +192,9 @@ class DatasetRecorder(Observer):
         meta = np.array(self._buf_meta, dtype=META_DTYPE)
         name = f"chunk-{time.time_ns():x}"
         paths = shard_paths(self.root, name)
-        atomic_save_npy(paths["frames"], frames)
-        atomic_save_npy(paths["controls"], controls)
-        atomic_save_npy(paths["meta"], meta)
+        for key, array in (("frames", frames), ("controls", controls), ("meta", meta)):
+            atomic_save_npy(paths[key], array, sync_dir=False)
+        _fsync_dir(self.root / SHARD_DIR)       # the three renames, before the manifest names them
         entry = {"name": name, "frames": len(frames)}
         self.manifest["shards"].append(entry)
         self._chunks.append(entry)
@@ -220,7 +222,9 @@ class DatasetRecorder(Observer):
         name = f"shard-{len([s for s in self.manifest['shards'] if s['name'].startswith('shard-')]):05d}-{time.time_ns():x}"
         out = shard_paths(self.root, name)
         for key in ("frames", "controls", "meta"):
-            atomic_save_npy(out[key], np.concatenate([np.load(p[key], allow_pickle=False) for p in parts]))
+            atomic_save_npy(out[key], np.concatenate([np.load(p[key], allow_pickle=False) for p in parts]),
+                            sync_dir=False)
+        _fsync_dir(self.root / SHARD_DIR)
         names = {c["name"] for c in self._chunks}
         i = next(i for i, s in enumerate(self.manifest["shards"]) if s["name"] in names)
         total = sum(c["frames"] for c in self._chunks)
