@@ -1,0 +1,90 @@
+"""The pipeline main job end to end (quick preset, shrunk) and ``e2e-course drive --video``."""
+import json
+from dataclasses import replace
+
+import pytest
+import torch
+from PIL import Image
+
+from e2e_course import presets
+from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.cli import main
+from e2e_course.dataset import open_dataset
+from e2e_course.evaluate import METRIC_KEYS
+from e2e_course.models import PilotNet
+from e2e_course.pipeline import run_pipeline
+from e2e_course.preprocess import default_config
+
+DRIVERS = ("pilotnet", "vgg19", "expert", "constant")
+
+
+@pytest.fixture
+def tiny_quick(monkeypatch, tmp_path):
+    """The quick preset made smaller still (run_pipeline takes a preset *name*, and collect()
+    looks the name up again, so the registry entry itself is replaced for this test)."""
+    small = replace(presets.PRESETS["quick"], collect_frames=150, episode_seconds=5, train_frames=100,
+                    val_frames=40, epochs=1, batch_size=32, eval_episodes=1, eval_seconds=3, vehicles_count=6)
+    monkeypatch.setitem(presets.PRESETS, "quick", small)
+    monkeypatch.setenv("E2E_COURSE_CACHE", str(tmp_path / "cache"))     # a cold VGG-19 feature cache
+    torch.set_num_threads(min(torch.get_num_threads(), 2))
+    return small
+
+
+@pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
+def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path):
+    out = tmp_path / "run"
+    log1: list[str] = []
+    first = run_pipeline(out, preset="quick", allow_random_init=True, progress=False, log=log1.append)
+
+    for name in ("report.md", "metrics.json", "loss_curves.png", "time_to_failure.png", "traces.png",
+                 "pilotnet/best.pt", "vgg19/best.pt", "pilotnet/pipeline_done.json", "vgg19/history.json"):
+        assert (out / name).is_file(), name
+    for name in ("loss_curves.png", "time_to_failure.png", "traces.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(first["drivers"]) == sorted(DRIVERS)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    for name in DRIVERS:
+        assert set(METRIC_KEYS) <= set(first["drivers"][name]), name
+        assert set(METRIC_KEYS) <= set(on_disk["drivers"][name]), name
+        assert first["drivers"][name]["episodes"] == 1
+        assert (out / "eval" / f"{name}.json").is_file()
+    expert = first["drivers"]["expert"]
+    assert expert["collisions"] == 0 and expert["lane_departures"] == 0   # 3 s on a held-out seed
+    assert expert["elapsed_s"] == pytest.approx(3.0, abs=0.1)
+    report = (out / "report.md").read_text()
+    assert "RANDOM" in report and "quick preset" in report
+    assert "![time to failure](time_to_failure.png)" in report and "| pilotnet |" in report
+    assert any("RANDOM" in line for line in log1)
+    frames = len(open_dataset(out / "data"))
+    assert frames == 150
+    evals = {n: (out / "eval" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS}
+    best = (out / "pilotnet" / "best.pt").stat().st_mtime_ns
+
+    log2: list[str] = []
+    second = run_pipeline(out, preset="quick", allow_random_init=True, progress=False, log=log2.append)
+    assert any("train pilotnet: done earlier" in line for line in log2)
+    assert any("train vgg19: done earlier" in line for line in log2)
+    assert not any(line.startswith("[2/4] train pilotnet ->") for line in log2)
+    assert len(open_dataset(out / "data")) == frames
+    assert (out / "pilotnet" / "best.pt").stat().st_mtime_ns == best
+    assert {n: (out / "eval" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS} == evals   # not re-evaluated
+    assert second["drivers"]["pilotnet"]["median_time_to_failure_s"] == \
+        first["drivers"]["pilotnet"]["median_time_to_failure_s"]
+
+
+def test_drive_command_writes_a_gif(tmp_path, capsys):
+    torch.manual_seed(0)
+    model = PilotNet()
+    config = default_config((66, 232, 3), "highway")
+    ckpt = save_checkpoint(tmp_path / "best.pt", model,
+                           make_meta(model, config.to_dict(), "test", 1, 0.1, frame_shape=[66, 232, 3],
+                                     backend="highway"))
+    gif = tmp_path / "out.gif"
+    rc = main(["drive", "--checkpoint", str(ckpt), "--video", str(gif), "--duration", "3",
+               "--scenario-config", '{"vehicles_count": 4}'])
+    assert rc == 0
+    assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    with Image.open(gif) as im:
+        assert im.size == (232 * 2, 66 * 2)          # VideoObserver's default scale 2
+        assert im.n_frames > 10                      # 3 s at 15 FPS, identical frames may merge
+    assert "video written to" in capsys.readouterr().out
