@@ -69,7 +69,9 @@ def test_model_driver_predicts_from_the_checkpoint_preprocessing(tmp_path):
     from e2e_course.preprocess import preprocess
     with torch.no_grad():
         expected = d.model(preprocess(frame, d.config)[None])[0].numpy()
+    threads = torch.get_num_threads()
     assert np.allclose(d.predict(frame), expected, atol=1e-6)
+    assert torch.get_num_threads() == threads          # one thread for the prediction, then restored
 
 
 def test_nan_model_brakes_and_ends_as_a_failure(tmp_path):

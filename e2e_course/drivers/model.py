@@ -24,7 +24,7 @@ class ModelDriver(Driver):
     name = "model"
 
     def __init__(self, checkpoint, steering_gain: float = 1.5, throttle_cap: float = 0.6, device=None,
-                 model=None, meta=None):
+                 model=None, meta=None, cpu_threads: int = 1):
         from ..checkpoint import load_model
         from ..preprocess import PreprocessConfig
         if model is None:
@@ -39,6 +39,9 @@ class ModelDriver(Driver):
         self.name = self.kind
         self.steering_gain, self.throttle_cap = float(steering_gain), float(throttle_cap)
         self.last_raw = (math.nan, math.nan)
+        # One frame at a time gains nothing from more threads, and OpenMP threads that spin while
+        # the simulator (or anything else) holds a core made PilotNet 10-100x slower here.
+        self.cpu_threads = cpu_threads
 
     def check_backend(self, backend) -> None:
         """Fail before driving if this checkpoint's pre-processing cannot take the backend's frames."""
@@ -72,7 +75,13 @@ class ModelDriver(Driver):
     def predict(self, frame: np.ndarray) -> tuple[float, float]:
         from ..preprocess import preprocess
         x = preprocess(frame, self.config)[None].to(self.device)
-        y = self.model(x)[0].float().cpu().numpy()
+        threads = torch.get_num_threads()
+        if self.device.type == "cpu" and self.cpu_threads:
+            torch.set_num_threads(self.cpu_threads)
+        try:
+            y = self.model(x)[0].float().cpu().numpy()
+        finally:
+            torch.set_num_threads(threads)
         return float(y[0]), float(y[1])
 
     def act(self, obs) -> DriverOutput:
