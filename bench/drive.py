@@ -97,6 +97,8 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--duration", type=float, default=90.0)
     ap.add_argument("--seed", type=int, default=EVAL_SEED_BASE)
+    ap.add_argument("--eval-threads", type=int, default=None,
+                    help="torch threads for --autonomy (default: torch's default; the metrics do not depend on it)")
     args = ap.parse_args(argv)
     if args.autonomy and not args.checkpoint:
         ap.error("--autonomy needs --checkpoint (an untrained model would only measure noise)")
@@ -169,7 +171,8 @@ def main(argv=None) -> None:
     if args.autonomy:
         print(f"\nautonomy: {args.episodes} held-out episodes of {args.duration:g} s from seed {args.seed}")
         ev = HighwayBackend(scenario={"vehicles_count": args.vehicles, "duration": args.duration + 5})
-        torch.set_num_threads(default_threads)
+        torch.set_num_threads(args.eval_threads or default_threads)
+        print(f"(torch threads {torch.get_num_threads()})")
         m = evaluate(drivers["pilotnet"], ev, episodes=args.episodes, seed=args.seed, duration=args.duration,
                      progress=False)
         ev.close()
