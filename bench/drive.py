@@ -9,7 +9,9 @@
 2. model latency at batch 1: the forward pass alone on a pre-processed frame, and
    ``ModelDriver.act`` (pre-processing included), p50 / p95.
 
-Repetitions are interleaved (order reversed every other round) and the table shows medians.
+Both with ModelDriver's own CPU thread count (``cpu_threads``, 1) and with torch's default (2
+here): at batch 1, on a CPU shared with other processes, extra threads cost far more than they
+save. Repetitions are interleaved (order reversed every other round) and the table shows medians.
 Without ``--checkpoint`` an untrained PilotNet is saved to a temp checkpoint, the path the
 driver takes anyway; VGG-19 always has random conv filters here (no ImageNet weights
 offline): speed does not depend on weight values. ``--autonomy`` then drives the given
@@ -19,6 +21,7 @@ autonomy, median time to first failure >= 60 s on 10 episodes of 90 s).
 from __future__ import annotations
 
 import argparse
+import inspect
 import shutil
 import statistics
 import tempfile
@@ -92,13 +95,11 @@ def main(argv=None) -> None:
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (laptop and paper presets: 20)")
     ap.add_argument("--no-vgg-loop", action="store_true", help="skip VGG-19's (slow) closed-loop FPS")
     ap.add_argument("--default-threads-only", action="store_true",
-                    help="skip the extra 1-thread rows (torch's default thread count only)")
+                    help="only the driver's default thread count (skip the torch-default rows)")
     ap.add_argument("--autonomy", action="store_true", help="also evaluate --checkpoint on held-out seeds")
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--duration", type=float, default=90.0)
     ap.add_argument("--seed", type=int, default=EVAL_SEED_BASE)
-    ap.add_argument("--eval-threads", type=int, default=None,
-                    help="torch threads for --autonomy (default: torch's default; the metrics do not depend on it)")
     args = ap.parse_args(argv)
     if args.autonomy and not args.checkpoint:
         ap.error("--autonomy needs --checkpoint (an untrained model would only measure noise)")
@@ -106,25 +107,33 @@ def main(argv=None) -> None:
 
     tmp = Path(tempfile.mkdtemp(prefix="e2e-bench-drive-"))
     backend = HighwayBackend(scenario={"vehicles_count": args.vehicles, "duration": 10_000})
-    pilot_ckpt = args.checkpoint or untrained_checkpoint("pilotnet", tmp, backend.frame_shape)
-    drivers = {"pilotnet": ModelDriver(pilot_ckpt, device="cpu"),
-               "vgg19": ModelDriver(untrained_checkpoint("vgg19", tmp, backend.frame_shape), device="cpu")}
-    if drivers["pilotnet"].kind != "pilotnet":
-        ap.error(f"{args.checkpoint}: is a {drivers['pilotnet'].kind} checkpoint, expected pilotnet")
-    obs = backend.reset(seed=args.seed)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads (the driver's default), CPU | course "
-          f"scenario, {args.vehicles} vehicles, {args.steps} steps per loop run, {args.rounds} rounds | "
-          f"PilotNet: {args.checkpoint or 'untrained'}; VGG-19: random conv filters")
+    ckpts = {"pilotnet": args.checkpoint or untrained_checkpoint("pilotnet", tmp, backend.frame_shape),
+             "vgg19": untrained_checkpoint("vgg19", tmp, backend.frame_shape)}
+    torch_threads = torch.get_num_threads()
+    param = inspect.signature(ModelDriver).parameters.get("cpu_threads")
+    driver_threads = (param.default or torch_threads) if param is not None else torch_threads
+    threads = [driver_threads] + ([torch_threads] if torch_threads != driver_threads else [])
+    if args.default_threads_only:
+        threads = threads[:1]
 
-    default_threads = torch.get_num_threads()
-    threads = [default_threads] + ([1] if default_threads != 1 and not args.default_threads_only else [])
-    tname = lambda n: f"{n} (default)" if n == default_threads else str(n)      # noqa: E731
-    loops = {("expert", default_threads): lambda: ExpertDriver(mix="100,0,0", seed=args.seed)}
+    def make(kind, n):
+        kw = {"cpu_threads": n} if param is not None else {}
+        return ModelDriver(ckpts[kind], device="cpu", **kw)
+    drivers = {(k, n): make(k, n) for n in threads for k in ckpts}
+    if drivers[("pilotnet", driver_threads)].kind != "pilotnet":
+        ap.error(f"{args.checkpoint}: is a {drivers[('pilotnet', driver_threads)].kind} checkpoint, expected pilotnet")
+    obs = backend.reset(seed=args.seed)
+    print(f"torch {torch.__version__}, CPU; torch's default {torch_threads} threads, ModelDriver's default "
+          f"{driver_threads} | course scenario, {args.vehicles} vehicles, {args.steps} steps per loop run, "
+          f"{args.rounds} rounds | PilotNet: {args.checkpoint or 'untrained'}; VGG-19: random conv filters")
+
+    tname = lambda n: f"{n} (driver)" if n == driver_threads else f"{n} (torch)"      # noqa: E731
+    loops = {("expert", torch_threads): lambda: ExpertDriver(mix="100,0,0", seed=args.seed)}
     for n in threads:
-        loops[("pilotnet", n)] = lambda: drivers["pilotnet"]
+        loops[("pilotnet", n)] = lambda n=n: drivers[("pilotnet", n)]
         if not args.no_vgg_loop:
-            loops[("vgg19", n)] = lambda: drivers["vgg19"]
-    lat = [(k, n) for n in threads for k in drivers]
+            loops[("vgg19", n)] = lambda n=n: drivers[("vgg19", n)]
+    lat = list(drivers)
     fps = {k: [] for k in loops}
     fwd = {k: [] for k in lat}
     act = {k: [] for k in lat}
@@ -133,17 +142,16 @@ def main(argv=None) -> None:
     for r in range(args.rounds):
         order = list(loops) if r % 2 == 0 else list(loops)[::-1]
         for key in order:
-            torch.set_num_threads(key[1])
             fps[key].append(loop_fps(backend, loops[key](), vgg_steps if key[0] == "vgg19" else args.steps, args.seed))
         for key in (lat if r % 2 == 0 else lat[::-1]):
             torch.set_num_threads(key[1])
-            fwd[key] += forward_ms(drivers[key[0]], obs.frame, reps[key[0]])
-            act[key] += act_ms(drivers[key[0]], obs, reps[key[0]])
-        torch.set_num_threads(default_threads)
+            fwd[key] += forward_ms(drivers[key], obs.frame, reps[key[0]])
+            torch.set_num_threads(torch_threads)
+            act[key] += act_ms(drivers[key], obs, reps[key[0]])
         print(f"  round {r + 1}: " + ", ".join(f"{k}/{n} {fps[(k, n)][-1]:.1f} FPS" for k, n in loops), flush=True)
 
     f = {k: statistics.median(v) for k, v in fps.items()}
-    ref = f[("expert", default_threads)]
+    ref = f[("expert", torch_threads)]
     print()
     print("closed loop (run_episode, on_failure=reset), median over rounds")
     print(f"| {'driver':36s} | {'threads':>11s} | {'loop FPS':>8s} | {'x expert':>8s} | {'ms / step':>9s} |")
@@ -157,23 +165,21 @@ def main(argv=None) -> None:
     print(f"| {'model':9s} | {'threads':>11s} | {'forward p50':>11s} | {'forward p95':>11s} | {'act p50':>8s} "
           f"| {'act p95':>8s} | {'samples':>7s} |")
     print(f"| {'-' * 9} | {'-' * 11} | {'-' * 10}: | {'-' * 10}: | {'-' * 7}: | {'-' * 7}: | {'-' * 6}: |")
-    for key in sorted(lat, key=lambda k: (k[0] != "pilotnet", -k[1])):
+    for key in sorted(lat, key=lambda k: (k[0] != "pilotnet", k[1] != driver_threads)):
         print(f"| {key[0]:9s} | {tname(key[1]):>11s} | {pct(fwd[key], 50):11.2f} | {pct(fwd[key], 95):11.2f} "
               f"| {pct(act[key], 50):8.2f} | {pct(act[key], 95):8.2f} | {len(fwd[key]):7d} |")
     print("act = ModelDriver.act: crop, resize, YUV/ImageNet normalisation, forward, gain and cap")
-    p = f[("pilotnet", default_threads)]
-    print(f"\nPilotNet loop FPS {p:.1f} with the default {default_threads} threads: target >= 30 "
+    p = f[("pilotnet", driver_threads)]
+    print(f"\nPilotNet loop FPS {p:.1f} with the driver's default {driver_threads} thread(s): target >= 30 "
           f"{'met' if p >= 30 else 'NOT met'}; the model costs {100 * (1 - p / ref):.0f} % of the expert loop's rate")
-    if ("vgg19", default_threads) in f:
-        print(f"VGG-19 loop FPS {f[('vgg19', default_threads)]:.1f} (paper: 5-10 FPS on a mobile RTX 2060 "
+    if ("vgg19", driver_threads) in f:
+        print(f"VGG-19 loop FPS {f[('vgg19', driver_threads)]:.1f} (paper: 5-10 FPS on a mobile RTX 2060 "
               "shared with the game)")
 
     if args.autonomy:
         print(f"\nautonomy: {args.episodes} held-out episodes of {args.duration:g} s from seed {args.seed}")
         ev = HighwayBackend(scenario={"vehicles_count": args.vehicles, "duration": args.duration + 5})
-        torch.set_num_threads(args.eval_threads or default_threads)
-        print(f"(torch threads {torch.get_num_threads()})")
-        m = evaluate(drivers["pilotnet"], ev, episodes=args.episodes, seed=args.seed, duration=args.duration,
+        m = evaluate(drivers[("pilotnet", driver_threads)], ev, episodes=args.episodes, seed=args.seed, duration=args.duration,
                      progress=False)
         ev.close()
         print(f"| {'seed':>6s} | {'TTF (s)':>7s} | {'collisions':>10s} | {'departures':>10s} | {'autonomy %':>10s} |")
