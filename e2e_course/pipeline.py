@@ -55,7 +55,7 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     notes: list[str] = []
 
     log(f"[1/4] collect {p.collect_frames} expert frames -> {out / 'data'}")
-    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p.name, progress=progress)
+    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, progress=progress)
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
 
     train_vgg, note = _vgg_weights(weights, allow_random_init, log)
@@ -98,6 +98,8 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
             t = m.pop("traces")[0]
             m["first_trace"] = {k: v.tolist() for k, v in t.items()}
             atomic_write_json(path, finite_json(m))
+        else:
+            log(f"      {name}: evaluated earlier ({path}), skipped")
         metrics[name] = m
         traces[name] = {k: np.asarray(v, float) for k, v in m["first_trace"].items()}
         log(f"      {name:9s} median TTF {m['median_time_to_failure_s']:.1f} s, autonomy {m['autonomy_percent']:.1f} %, "

@@ -49,8 +49,12 @@ class PresetError(ValueError):
     pass
 
 
-def get_preset(name: str | None = None, **overrides) -> Preset:
-    """The preset called ``name``; else ``$E2E_COURSE_PRESET``; else ``laptop``."""
+def get_preset(name: "str | Preset | None" = None, **overrides) -> Preset:
+    """The preset called ``name`` (or ``name`` itself if it is a Preset, e.g. a shrunk copy);
+    else ``$E2E_COURSE_PRESET``; else ``laptop``."""
+    if isinstance(name, Preset):
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        return replace(name, **overrides) if overrides else name
     name = name or os.environ.get(ENV_VAR) or DEFAULT_PRESET
     if name not in PRESETS:
         raise PresetError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}"

@@ -20,11 +20,9 @@ DRIVERS = ("pilotnet", "vgg19", "expert", "constant")
 
 @pytest.fixture
 def tiny_quick(monkeypatch, tmp_path):
-    """The quick preset made smaller still (run_pipeline takes a preset *name*, and collect()
-    looks the name up again, so the registry entry itself is replaced for this test)."""
+    """The quick preset made smaller still (a Preset object goes wherever a name does)."""
     small = replace(presets.PRESETS["quick"], collect_frames=150, episode_seconds=5, train_frames=100,
                     val_frames=40, epochs=1, batch_size=32, eval_episodes=1, eval_seconds=3, vehicles_count=6)
-    monkeypatch.setitem(presets.PRESETS, "quick", small)
     monkeypatch.setenv("E2E_COURSE_CACHE", str(tmp_path / "cache"))     # a cold VGG-19 feature cache
     torch.set_num_threads(min(torch.get_num_threads(), 2))
     return small
@@ -34,7 +32,7 @@ def tiny_quick(monkeypatch, tmp_path):
 def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path):
     out = tmp_path / "run"
     log1: list[str] = []
-    first = run_pipeline(out, preset="quick", allow_random_init=True, progress=False, log=log1.append)
+    first = run_pipeline(out, preset=tiny_quick, allow_random_init=True, progress=False, log=log1.append)
 
     for name in ("report.md", "metrics.json", "loss_curves.png", "time_to_failure.png", "traces.png",
                  "pilotnet/best.pt", "vgg19/best.pt", "pilotnet/pipeline_done.json", "vgg19/history.json"):
@@ -61,10 +59,11 @@ def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path):
     best = (out / "pilotnet" / "best.pt").stat().st_mtime_ns
 
     log2: list[str] = []
-    second = run_pipeline(out, preset="quick", allow_random_init=True, progress=False, log=log2.append)
+    second = run_pipeline(out, preset=tiny_quick, allow_random_init=True, progress=False, log=log2.append)
     assert any("train pilotnet: done earlier" in line for line in log2)
     assert any("train vgg19: done earlier" in line for line in log2)
     assert not any(line.startswith("[2/4] train pilotnet ->") for line in log2)
+    assert sum("evaluated earlier" in line for line in log2) == len(DRIVERS)
     assert len(open_dataset(out / "data")) == frames
     assert (out / "pilotnet" / "best.pt").stat().st_mtime_ns == best
     assert {n: (out / "eval" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS} == evals   # not re-evaluated
