@@ -113,10 +113,7 @@ def dataset_info(root) -> str:
     if n:
         lines += ["steering (-100..100):", text_histogram(ds.controls[:, 0], np.linspace(-100, 100, 21)),
                   "throttle (-60..60):", text_histogram(ds.controls[:, 1], np.linspace(-60, 60, 13))]
-    try:
-        from .balance import dataset_balance_report
-    except ImportError:
-        return "\n".join(lines)
     if n:
+        from .balance import dataset_balance_report
         lines += ["balance:", dataset_balance_report(ds)]
     return "\n".join(lines)
