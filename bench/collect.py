@@ -11,8 +11,7 @@ On the course scenario, same config and resolution for all four:
 3. expert: the closed loop, ``run_episode`` with the scripted expert, nothing written (its
    braking strategy adds cars ahead, so traffic differs a little from the constant action);
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
-   fsync, compaction at the end). For 3 and 4 the clock includes the reset inside run_episode
-   (about 50 ms per run), so they are measured slightly pessimistically.
+   fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed.
 
 Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
 reversed every other round) so that a noisy machine affects each alike; the table shows medians
@@ -32,7 +31,7 @@ from e2e_course.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
 from e2e_course.dataset import open_dataset
 from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import run_episode
+from e2e_course.loop import Observer, run_episode
 from e2e_course.recorder import DatasetRecorder
 
 PAPER_FRAMES = 85_000
@@ -69,10 +68,21 @@ def with_camera(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, 
     return steps / c.wall, steps / c.cpu
 
 
+class EpisodeClock(Observer):
+    """Wall and CPU seconds from the episode's first step to its end (the reset left out, as in
+    ``bare``); ``extra`` adds work done after the episode (the recorder's final write)."""
+
+    def episode_start(self, summary, obs):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def episode_end(self, summary):
+        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
+
+
 def expert_loop(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
     """The closed loop with the expert and no recorder: separates driving from writing."""
-    with Clock() as c:
-        run_episode(backend, ExpertDriver(seed=seed), [], seed=seed, max_steps=steps, on_failure="ignore")
+    c = EpisodeClock()
+    run_episode(backend, ExpertDriver(seed=seed), [c], seed=seed, max_steps=steps, on_failure="ignore")
     return steps / c.wall, steps / c.cpu
 
 
@@ -82,9 +92,11 @@ def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, flo
     out = Path(tempfile.mkdtemp(prefix="e2e-bench-collect-"))
     try:
         rec = DatasetRecorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
-        with Clock() as c:
-            run_episode(backend, ExpertDriver(seed=seed), [rec], seed=seed, max_steps=steps, on_failure="ignore")
+        c = EpisodeClock()       # after the recorder, so its episode-end compaction is timed too
+        run_episode(backend, ExpertDriver(seed=seed), [rec, c], seed=seed, max_steps=steps, on_failure="ignore")
+        with Clock() as tail:
             rec.close()
+        c.wall, c.cpu = c.wall + tail.wall, c.cpu + tail.cpu
         n = rec.frames_recorded
         frames = len(open_dataset(out / "ds"))
         size = sum(p.stat().st_size for p in (out / "ds").rglob("*") if p.is_file())
@@ -95,7 +107,7 @@ def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, flo
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=120, help="steps per run (15 per simulated second)")
+    ap.add_argument("--steps", type=int, default=300, help="steps per run (15 per simulated second)")
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
     ap.add_argument("--view", default="heading", choices=["heading", "world"])

@@ -9,9 +9,9 @@
 2. model latency at batch 1: the forward pass alone on a pre-processed frame, and
    ``ModelDriver.act`` (pre-processing included), p50 / p95.
 
-Both with ModelDriver's own CPU thread count (``cpu_threads``, 1) and with torch's default (2
-here): at batch 1, on a CPU shared with other processes, extra threads cost far more than they
-save. Repetitions are interleaved (order reversed every other round) and the table shows medians.
+Both with 1 CPU thread (ModelDriver's default for PilotNet) and with torch's default (2 here,
+ModelDriver's default for VGG-19): at batch 1, on a CPU shared with other processes, extra
+threads cost PilotNet far more than they save, while VGG-19 uses them. Repetitions are interleaved (order reversed every other round) and the table shows medians.
 Without ``--checkpoint`` an untrained PilotNet is saved to a temp checkpoint, the path the
 driver takes anyway; VGG-19 always has random conv filters here (no ImageNet weights
 offline): speed does not depend on weight values. ``--autonomy`` then drives the given
@@ -21,7 +21,6 @@ autonomy, median time to first failure >= 60 s on 10 episodes of 90 s).
 from __future__ import annotations
 
 import argparse
-import inspect
 import shutil
 import statistics
 import tempfile
@@ -110,15 +109,13 @@ def main(argv=None) -> None:
     ckpts = {"pilotnet": args.checkpoint or untrained_checkpoint("pilotnet", tmp, backend.frame_shape),
              "vgg19": untrained_checkpoint("vgg19", tmp, backend.frame_shape)}
     torch_threads = torch.get_num_threads()
-    param = inspect.signature(ModelDriver).parameters.get("cpu_threads")
-    driver_threads = (param.default or torch_threads) if param is not None else torch_threads
+    driver_threads = 1           # ModelDriver's default for PilotNet; VGG-19 keeps torch's own
     threads = [driver_threads] + ([torch_threads] if torch_threads != driver_threads else [])
     if args.default_threads_only:
         threads = threads[:1]
 
     def make(kind, n):
-        kw = {"cpu_threads": n} if param is not None else {}
-        return ModelDriver(ckpts[kind], device="cpu", **kw)
+        return ModelDriver(ckpts[kind], device="cpu", cpu_threads=n)
     drivers = {(k, n): make(k, n) for n in threads for k in ckpts}
     if drivers[("pilotnet", driver_threads)].kind != "pilotnet":
         ap.error(f"{args.checkpoint}: is a {drivers[('pilotnet', driver_threads)].kind} checkpoint, expected pilotnet")
@@ -127,7 +124,7 @@ def main(argv=None) -> None:
           f"{driver_threads} | course scenario, {args.vehicles} vehicles, {args.steps} steps per loop run, "
           f"{args.rounds} rounds | PilotNet: {args.checkpoint or 'untrained'}; VGG-19: random conv filters")
 
-    tname = lambda n: f"{n} (driver)" if n == driver_threads else f"{n} (torch)"      # noqa: E731
+    tname = lambda n: f"{n} (torch)" if n == torch_threads else f"{n}"      # noqa: E731
     loops = {("expert", torch_threads): lambda: ExpertDriver(mix="100,0,0", seed=args.seed)}
     for n in threads:
         loops[("pilotnet", n)] = lambda n=n: drivers[("pilotnet", n)]
@@ -170,11 +167,11 @@ def main(argv=None) -> None:
               f"| {pct(act[key], 50):8.2f} | {pct(act[key], 95):8.2f} | {len(fwd[key]):7d} |")
     print("act = ModelDriver.act: crop, resize, YUV/ImageNet normalisation, forward, gain and cap")
     p = f[("pilotnet", driver_threads)]
-    print(f"\nPilotNet loop FPS {p:.1f} with the driver's default {driver_threads} thread(s): target >= 30 "
+    print(f"\nPilotNet loop FPS {p:.1f} with {driver_threads} thread (its driver default): target >= 30 "
           f"{'met' if p >= 30 else 'NOT met'}; the model costs {100 * (1 - p / ref):.0f} % of the expert loop's rate")
-    if ("vgg19", driver_threads) in f:
-        print(f"VGG-19 loop FPS {f[('vgg19', driver_threads)]:.1f} (paper: 5-10 FPS on a mobile RTX 2060 "
-              "shared with the game)")
+    if ("vgg19", torch_threads) in f:
+        print(f"VGG-19 loop FPS {f[('vgg19', torch_threads)]:.1f} with torch's {torch_threads} threads (its driver "
+              "default; paper: 5-10 FPS on a mobile RTX 2060 shared with the game)")
 
     if args.autonomy:
         print(f"\nautonomy: {args.episodes} held-out episodes of {args.duration:g} s from seed {args.seed}")

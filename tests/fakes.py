@@ -2,6 +2,10 @@
 import numpy as np
 
 from e2e_course.backends.base import DrivingStatus, Observation
+from e2e_course.controls import Controls
+from e2e_course.drivers.base import Driver, DriverOutput
+from e2e_course.loop import run_episode
+from e2e_course.recorder import DatasetRecorder
 
 
 class LineBackend:
@@ -39,3 +43,19 @@ class LineBackend:
 
     def close(self):
         pass
+
+
+class LabelDriver(Driver):
+    """Drives (and so labels) with the controls a fake backend put in ``status.extra["label"]``."""
+
+    def act(self, obs):
+        return DriverOutput(Controls(*obs.status.extra["label"]))
+
+
+def record_labelled(root, backend_cls, episodes: int, steps: int):
+    """Record ``episodes`` more episodes of ``backend_cls`` driven by :class:`LabelDriver`."""
+    rec = DatasetRecorder(root, backend_cls.frame_shape, "highway", backend_cls.fps)
+    for e in range(rec.next_episode, rec.next_episode + episodes):
+        run_episode(backend_cls(), LabelDriver(), [rec], seed=e, episode=e, max_steps=steps)
+    rec.close()
+    return root

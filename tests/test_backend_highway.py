@@ -43,7 +43,7 @@ def test_frames_are_headless_coloured_and_views_differ_in_a_curve():
             obs = b.step(Controls(8, 20))
         frames[view] = obs.frame
         assert obs.frame.shape == FRAME_SHAPE and obs.frame.dtype == np.uint8
-        assert obs.frame.std() > 5          # not the black frames of SDL_VIDEODRIVER=dummy
+        assert obs.frame.std() > 5          # not all black (what the dummy SDL video driver gives)
         b.close()
     # in a curve, the heading-aligned view keeps the lane markings horizontal; the world view does not
     diff = np.abs(frames["heading"].astype(int) - frames["world"].astype(int)).mean()

@@ -5,14 +5,12 @@ from torch import nn
 
 from e2e_course.augment import flip
 from e2e_course.backends.base import DrivingStatus, Observation
-from e2e_course.controls import Controls
 from e2e_course.dataset import open_dataset
-from e2e_course.drivers.base import Driver, DriverOutput
 from e2e_course.features import (FeatureCacheError, apply_variant, cached_features, compute_features,
                                  variant_labels)
-from e2e_course.loop import run_episode
 from e2e_course.preprocess import config_for_dataset
-from e2e_course.recorder import DatasetRecorder
+
+from fakes import record_labelled
 
 
 class NoiseBackend:
@@ -33,17 +31,8 @@ class NoiseBackend:
         pass
 
 
-class LabelDriver(Driver):
-    def act(self, obs):
-        return DriverOutput(Controls(*obs.status.extra["label"]))
-
-
 def record(root, episodes, steps=5):
-    rec = DatasetRecorder(root, NoiseBackend.frame_shape, "highway", NoiseBackend.fps)
-    for e in range(rec.next_episode, rec.next_episode + episodes):
-        run_episode(NoiseBackend(), LabelDriver(), [rec], seed=e, episode=e, max_steps=steps)
-    rec.close()
-    return open_dataset(root)
+    return open_dataset(record_labelled(root, NoiseBackend, episodes, steps))
 
 
 def stand_in():

@@ -8,15 +8,13 @@ import e2e_course.train as train_mod
 from e2e_course import cli
 from e2e_course.backends.base import DrivingStatus, Observation
 from e2e_course.checkpoint import CheckpointError, load_checkpoint, load_model
-from e2e_course.controls import Controls
 from e2e_course.dataset import DatasetError
-from e2e_course.drivers.base import Driver, DriverOutput
-from e2e_course.loop import run_episode
 from e2e_course.preprocess import PreprocessConfig, preprocess
-from e2e_course.recorder import DatasetRecorder
 from e2e_course.train import TrainError, train
 from e2e_course.weights import WeightsMissing, random_init
 from e2e_course.models import vgg19_features
+
+from fakes import record_labelled
 
 pytestmark = pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
 
@@ -44,17 +42,8 @@ class LineBackend:
         pass
 
 
-class LabelDriver(Driver):
-    def act(self, obs):
-        return DriverOutput(Controls(*obs.status.extra["label"]))
-
-
 def make_dataset(root, episodes, steps):
-    rec = DatasetRecorder(root, LineBackend.frame_shape, "highway", LineBackend.fps)
-    for e in range(episodes):
-        run_episode(LineBackend(), LabelDriver(), [rec], seed=e, episode=e, max_steps=steps)
-    rec.close()
-    return root
+    return record_labelled(root, LineBackend, episodes, steps)
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ class ModelDriver(Driver):
     name = "model"
 
     def __init__(self, checkpoint, steering_gain: float = 1.5, throttle_cap: float = 0.6, device=None,
-                 model=None, meta=None, cpu_threads: int = 1):
+                 model=None, meta=None, cpu_threads: int | None = None):
         from ..checkpoint import load_model
         from ..preprocess import PreprocessConfig
         if model is None:
@@ -39,9 +39,10 @@ class ModelDriver(Driver):
         self.name = self.kind
         self.steering_gain, self.throttle_cap = float(steering_gain), float(throttle_cap)
         self.last_raw = (math.nan, math.nan)
-        # One frame at a time gains nothing from more threads, and OpenMP threads that spin while
-        # the simulator (or anything else) holds a core made PilotNet 10-100x slower here.
-        self.cpu_threads = cpu_threads
+        # PilotNet on one frame gains little from more threads, and OpenMP threads that spin while
+        # the simulator (or anything else) holds a core made it 10-100x slower here; VGG-19 is big
+        # enough to profit from every core (bench/drive.py). None: 1 for PilotNet, torch's own for VGG.
+        self.cpu_threads = cpu_threads if cpu_threads is not None else (1 if self.kind == "pilotnet" else 0)
 
     def check_backend(self, backend) -> None:
         """Fail before driving if this checkpoint's pre-processing cannot take the backend's frames."""
