@@ -24,8 +24,8 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
     """Seed everything, set plot defaults, print device and versions; returns the active preset."""
     seed_everything(seed)
     import matplotlib
-    if "MPLBACKEND" not in os.environ and not os.environ.get("DISPLAY"):
-        matplotlib.use("Agg") if not _in_notebook() else None
+    if not _in_notebook() and "MPLBACKEND" not in os.environ and not os.environ.get("DISPLAY"):
+        matplotlib.use("Agg")        # a script on a headless machine: figures go to files
     import matplotlib.pyplot as plt
     plt.rcParams.update({"figure.figsize": (9, 3.5), "figure.dpi": 80, "axes.grid": True,
                          "grid.alpha": 0.3, "axes.spines.top": False, "axes.spines.right": False})
