@@ -20,7 +20,7 @@ def _done(path: Path):
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _vgg_weights(weights, allow_random_init: bool, log) -> tuple[bool, str | None]:
+def _vgg_weights(weights, allow_random_init: bool) -> tuple[bool, str | None]:
     """(train vgg19?, note). ImageNet weights from --weights, the cache, or a download."""
     from .weights import WeightsMissing, cache_path, fetch_weights
     if weights or cache_path().is_file():
@@ -58,12 +58,12 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, progress=progress)
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
 
-    train_vgg, note = _vgg_weights(weights, allow_random_init, log)
+    train_vgg, note = _vgg_weights(weights, allow_random_init)
     if note:
         notes.append(note)
         log("      NOTE: " + note)
     training = {}
-    for k, kind in enumerate(MODELS):
+    for kind in MODELS:
         run_dir = out / kind
         if kind == "vgg19" and not train_vgg:
             continue
@@ -86,7 +86,7 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     drivers = {kind: (lambda kind=kind: ModelDriver(training[kind]["checkpoint"], gain, throttle_cap))
                for kind in training}
     drivers["expert"] = lambda: ExpertDriver(mix="100,0,0", seed=seed)
-    drivers["constant"] = lambda: ConstantDriver(0.0, 23.0)
+    drivers["constant"] = ConstantDriver
     metrics, traces = {}, {}
     (out / "eval").mkdir(exist_ok=True)
     for name, make in drivers.items():

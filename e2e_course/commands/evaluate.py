@@ -1,6 +1,7 @@
 """``e2e-course evaluate``: closed-loop metrics for a checkpoint or a baseline driver (notebook 04)."""
 from __future__ import annotations
 
+from ..drivers import ConstantDriver
 from ..drivers.model import ModelMismatchError
 from ..evaluate import EVAL_SEED_BASE, ScenarioConfigError
 
@@ -8,7 +9,6 @@ USER_ERRORS = (ScenarioConfigError, ModelMismatchError)
 
 
 def make_driver(args):
-    from ..drivers import ConstantDriver
     from ..drivers.expert import ExpertDriver
     from ..drivers.model import ModelDriver
     if args.checkpoint:
@@ -32,8 +32,6 @@ def run(args) -> int:
     from ..evaluate import evaluate, finite_json, load_scenario_config
     from ..recorder import atomic_write_json
     from pathlib import Path
-    if not args.checkpoint and not args.driver:
-        raise ScenarioConfigError("give --checkpoint CKPT or --driver expert|constant")
     scenario = load_scenario_config(args.scenario_config)
     duration = args.duration or scenario.pop("duration", None) or 60.0
     out = Path(args.json)
@@ -56,7 +54,7 @@ def run(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="drive held-out episodes and write closed-loop metrics as JSON")
-    who = p.add_mutually_exclusive_group()
+    who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", metavar="CKPT", help="a trained model (best.pt)")
     who.add_argument("--driver", choices=["expert", "constant"], help="a baseline instead of a model")
     p.add_argument("--episodes", type=int, default=10)
@@ -67,7 +65,8 @@ def register(sub) -> None:
                    'e.g. \'{"lanes_count": 3, "vehicles_count": 30, "curves": false}\'')
     p.add_argument("--gain", type=float, default=1.5, help="steering gain (paper 1.5)")
     p.add_argument("--throttle-cap", type=float, default=0.6, help="throttle cap as a fraction (paper 0.6)")
-    p.add_argument("--constant-throttle", type=float, default=23.0, help="throttle of the constant baseline")
+    p.add_argument("--constant-throttle", type=float, default=ConstantDriver().controls.throttle,
+                   help="throttle of the constant baseline (default: holds about 25 m/s)")
     p.add_argument("--device", default=None)
     p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
     p.add_argument("--no-progress", action="store_true")

@@ -40,11 +40,12 @@ class Driver:
 
 
 class ConstantDriver(Driver):
-    """Always the same controls: the evaluation baseline that shows what "no skill" scores."""
+    """Always the same controls: the evaluation baseline that shows what "no skill" scores.
+    The default throttle (23) holds about 25 m/s on the highway backend, like the expert."""
 
     name = "constant"
 
-    def __init__(self, steering: float = 0.0, throttle: float = 20.0):
+    def __init__(self, steering: float = 0.0, throttle: float = 23.0):
         self.controls = Controls(steering, throttle)
 
     def act(self, obs: Observation) -> DriverOutput:
