@@ -2,24 +2,24 @@
 
 A course package after Jaladi et al., "End-To-End Training and Testing Gamification
 Framework to Learn Human Highway Driving": collect (notebook 01), balance and augment (02),
-train PilotNet vs VGG-19 (03), drive closed-loop (04), and the GTA V backend (05).
+train PilotNet vs transfer models (03), drive closed-loop (04), the GTA V backend (05) and
+why the model steers (06). Importing the package registers the gymnasium env
+``e2e_course/Highway-v0`` (the course's task; see :mod:`e2e_course.env`) without importing
+highway-env or torch.
 """
-__version__ = "0.1.0"
-
-from .controls import Controls, ControlsError  # noqa: E402
-from .presets import PRESETS, get_preset  # noqa: E402
-
-
-def setup_notebook(seed: int = 0, quiet: bool = False):
-    """Seed python/numpy/torch, set matplotlib defaults, print versions; returns the preset."""
-    from .notebook import setup_notebook as _setup
-    return _setup(seed, quiet=quiet)
+from ._version import __version__
+from .controls import Controls, ControlsError
+from .notebook import setup_notebook
+from .presets import PRESETS, get_preset
 
 
-def preprocess(frame, config=None):
-    """The one pre-processing function shared by training and driving (see notebook 02)."""
-    from .preprocess import preprocess as _preprocess
-    return _preprocess(frame, config)
+def _register_envs() -> None:
+    import gymnasium
+    if "e2e_course/Highway-v0" not in gymnasium.registry:
+        gymnasium.register(id="e2e_course/Highway-v0", entry_point="e2e_course.env:CourseEnv",
+                           max_episode_steps=None)
 
 
-__all__ = ["Controls", "ControlsError", "PRESETS", "get_preset", "setup_notebook", "preprocess", "__version__"]
+_register_envs()
+
+__all__ = ["Controls", "ControlsError", "PRESETS", "get_preset", "setup_notebook", "__version__"]

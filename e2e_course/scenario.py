@@ -1,15 +1,18 @@
-"""The course scenario: a long curved multi-lane highway with IDM/MOBIL traffic (notebook 01).
+"""The course's road and traffic: a long curved multi-lane highway with IDM/MOBIL traffic
+(notebook 01).
 
-Registered as the gymnasium env ``e2e-course-highway-v0``. The road is a chain of straight
-segments and left/right arcs of highway radii (600-900 m); heading stays within +-25 deg of
-the x axis, which keeps a cheap spatial index for lane look-ups and the rendered window
-small. Traffic is kept alive around the ego: vehicles far behind or ahead are removed and
-new ones appear out of sight ahead (mostly slower, so the ego catches up and must brake) and
-behind (faster, overtaking), so a drive of many minutes stays in traffic.
+:class:`CourseHighwayEnv` is the simulator inside the course's gym env
+(:mod:`e2e_course.env`). The road is a chain of straight segments and left/right arcs of
+highway radii (600-900 m by default); heading stays within +-25 deg of the x axis, which keeps
+a cheap spatial index for lane look-ups. Traffic is kept alive around the ego: vehicles far
+behind or ahead are removed and new ones appear out of sight ahead (mostly slower, so the ego
+catches up and must brake) and behind (faster, overtaking), so a drive of many minutes stays
+in traffic. Every user-facing setting is listed, with its type and range, in :data:`SETTINGS`.
 """
 from __future__ import annotations
 
 import bisect
+from dataclasses import dataclass
 
 import numpy as np
 from highway_env import utils
@@ -18,7 +21,115 @@ from highway_env.road.lane import CircularLane, LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 
-ENV_ID = "e2e-course-highway-v0"
+from .errors import CourseError
+
+
+class ScenarioError(CourseError, ValueError):
+    """A scenario setting with an unknown name, a wrong type or a value out of range."""
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One scenario setting: its type, allowed range (or choices) and what it means."""
+
+    kind: str                  # "int", "float", "bool", "pair" (two floats), "choice"
+    lo: float | None = None
+    hi: float | None = None
+    doc: str = ""
+    choices: tuple = ()
+    optional: bool = False     # None allowed
+
+
+SETTINGS: dict[str, Setting] = {
+    "lanes_count": Setting("int", 1, 8, "lanes on the road"),
+    "lane_width": Setting("float", 2.5, 6.0, "m per lane"),
+    "vehicles_count": Setting("int", 0, 60, "traffic vehicles kept around the ego"),
+    "traffic_speed": Setting("pair", 5.0, 40.0, "[low, high] m/s of the traffic ahead"),
+    "ego_speed": Setting("float", 0.0, 40.0, "m/s of the ego at the start"),
+    "curves": Setting("bool", doc="false: one long straight road"),
+    "curve_radius_scale": Setting("float", 0.3, 3.0, "multiplies every curve radius (0.5: 300-450 m)"),
+    "s_bends": Setting("bool", doc="add left-right-left S-bends to every cycle of the course"),
+    "course_cycles": Setting("int", 1, 20, "repetitions of the course's curve cycle (3.5 km each)"),
+    "cut_in_rate": Setting("float", 0.0, 12.0, "per minute: a car in a neighbour lane cuts in ahead of the ego"),
+    "initial_lane_id": Setting("int", 0, 7, "start lane (null: from the seed)", optional=True),
+    "start_station": Setting("float", 0.0, 1e6, "m along the course at the start (null: from the seed)",
+                             optional=True),
+    "duration": Setting("float", 1.0, 36_000.0, "simulated s before the episode is truncated"),
+    "simulation_frequency": Setting("int", 5, 60, "physics steps per simulated s"),
+    "policy_frequency": Setting("int", 5, 60, "must equal simulation_frequency: one label per frame"),
+    "control_hz": Setting("float", 1.0, 60.0, "how often the driver's command is taken (null: every step)",
+                          optional=True),
+    "latency_steps": Setting("int", 0, 10, "steps between a frame and its command reaching the car"),
+    "lighting": Setting("choice", doc="dashcam light: day, dusk or night", choices=("day", "dusk", "night")),
+    "shadows": Setting("float", 0.0, 1.0, "dashcam: density of shadows across the road (0: none)"),
+}
+
+
+def _check_value(name: str, value, s: Setting, where: str):
+    rng = f"in [{s.lo:g}, {s.hi:g}]" if s.lo is not None else ""
+    if value is None:
+        if s.optional:
+            return None
+        raise ScenarioError(f"{where}: {name} cannot be null ({s.doc})")
+    if s.kind == "bool":
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: {name} must be true or false, got {value!r}")
+        return value
+    if s.kind == "choice":
+        if value not in s.choices:
+            raise ScenarioError(f"{where}: {name} must be one of {', '.join(s.choices)}, got {value!r}")
+        return value
+    if s.kind == "pair":
+        ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if not ok or not (s.lo <= value[0] <= value[1] <= s.hi):
+            raise ScenarioError(f"{where}: {name} must be [low, high] with {s.lo:g} <= low <= high <= {s.hi:g}"
+                                f" ({s.doc}), got {value!r}")
+        return [float(value[0]), float(value[1])]
+    number = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    if not number or (s.kind == "int" and int(value) != value):
+        raise ScenarioError(f"{where}: {name} must be a{'' if s.kind == 'float' else ' whole'} number {rng} "
+                            f"({s.doc}), got {value!r}")
+    if not s.lo <= value <= s.hi:
+        raise ScenarioError(f"{where}: {name} must be {rng} ({s.doc}), got {value!r}")
+    return int(value) if s.kind == "int" else float(value)
+
+
+def check_scenario(config: dict | None, where: str = "scenario config") -> dict:
+    """``config`` with every setting checked against :data:`SETTINGS` (name, type, range, and the
+    rules between settings); raises :class:`ScenarioError` naming the setting and its range."""
+    if config is None:
+        return {}
+    if not isinstance(config, dict):
+        raise ScenarioError(f"{where}: expected an object of scenario settings, got {type(config).__name__}")
+    out = {}
+    for name, value in config.items():
+        if name not in SETTINGS:
+            near = [k for k in SETTINGS if k.split("_")[0] in name or name.split("_")[0] in k][:4]
+            raise ScenarioError(f"{where}: unknown setting {name!r}" + (f" (did you mean {near}?)" if near else "")
+                                + f"; known: {', '.join(SETTINGS)}")
+        out[name] = _check_value(name, value, SETTINGS[name], where)
+    lanes = out.get("lanes_count", 4)
+    if out.get("initial_lane_id") is not None and out["initial_lane_id"] >= lanes:
+        raise ScenarioError(f"{where}: initial_lane_id must be in [0, {lanes - 1}] for {lanes} lanes, "
+                            f"got {out['initial_lane_id']}")
+    sim, pol = out.get("simulation_frequency", 15), out.get("policy_frequency", out.get("simulation_frequency", 15))
+    if sim != pol:
+        raise ScenarioError(f"{where}: policy_frequency ({pol}) must equal simulation_frequency ({sim}): "
+                            "one label per frame")
+    if out.get("control_hz") is not None and out["control_hz"] > sim:
+        raise ScenarioError(f"{where}: control_hz must be at most simulation_frequency ({sim}), "
+                            f"got {out['control_hz']:g}")
+    return out
+
+
+def describe_settings() -> str:
+    """The settings table as Markdown (README and notebook 04 show it)."""
+    rows = ["| setting | type | range | meaning |", "|---|---|---|---|"]
+    for name, s in SETTINGS.items():
+        rng = f"{s.lo:g} .. {s.hi:g}" if s.lo is not None else ", ".join(s.choices)
+        rows.append(f"| `{name}` | {s.kind}{' or null' if s.optional else ''} | {rng} | {s.doc} |")
+    return "\n".join(rows)
 
 # One cycle of the course: ("S", length m) or ("R"/"L", radius m, turn deg). Heading stays in +-25 deg.
 COURSE_CYCLE = (("S", 500), ("R", 700, 25), ("S", 300), ("L", 800, 50), ("S", 400),
@@ -82,9 +193,25 @@ class CourseRoadNetwork(RoadNetwork):
         return (a, b, lane_id), lane, (station - self.stations[k]) * lane.length / ref.length
 
 
+def course_plan(cycles: int = 5, lead_in: float = 300.0, curves: bool = True, radius_scale: float = 1.0,
+                s_bends: bool = False) -> list:
+    """The pieces of the course: a lead-in straight then ``cycles`` repetitions of COURSE_CYCLE,
+    radii scaled by ``radius_scale``; ``s_bends`` replaces each cycle's first straight by a
+    left-right-left S-bend (heading back to where it was, so it stays within +-25 deg)."""
+    cycle = list(COURSE_CYCLE)
+    if s_bends:
+        r = 500.0
+        cycle = [("S", 100), ("L", r, 20), ("R", r, 40), ("L", r, 20), ("S", 100)] + cycle[1:]
+    plan = [("S", lead_in)] + cycle * cycles
+    if not curves:
+        return [("S", sum(_piece_length(piece) for piece in plan))]
+    return [p if p[0] == "S" else (p[0], p[1] * radius_scale, p[2]) for p in plan]
+
+
 def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_in: float = 300.0,
-                 curves: bool = True, speed_limit: float = 30.0) -> CourseRoadNetwork:
-    """The course road: a lead-in straight then ``cycles`` repetitions of COURSE_CYCLE."""
+                 curves: bool = True, speed_limit: float = 30.0, radius_scale: float = 1.0,
+                 s_bends: bool = False) -> CourseRoadNetwork:
+    """The course road of :func:`course_plan`, ``lanes`` lanes of ``lane_width`` m."""
     def line_types(c):
         s, n = LineType.STRIPED, LineType.NONE
         return [[c, c]] if lanes == 1 else [[c, s]] + [[n, s]] * (lanes - 2) + [[n, c]]
@@ -93,10 +220,7 @@ def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_
     straight_lines, arc_lines = line_types(LineType.CONTINUOUS_LINE), line_types(LineType.CONTINUOUS)
     net = CourseRoadNetwork()
     p, heading = np.zeros(2), 0.0
-    plan = [("S", lead_in)] + list(COURSE_CYCLE) * cycles
-    if not curves:
-        plan = [("S", sum(_piece_length(piece) for piece in plan))]
-    for piece in plan:
+    for piece in course_plan(cycles, lead_in, curves, radius_scale, s_bends):
         normal = np.array([-np.sin(heading), np.cos(heading)])      # + lateral = right = higher lane id
         if piece[0] == "S":
             end = p + piece[1] * np.array([np.cos(heading), np.sin(heading)])
@@ -139,6 +263,9 @@ class CourseHighwayEnv(HighwayEnv):
             "lane_width": 4.0,
             "course_cycles": 5,
             "curves": True,
+            "curve_radius_scale": 1.0,
+            "s_bends": False,
+            "cut_in_rate": 0.0,                # per minute
             "vehicles_count": 20,
             "traffic_speed": [19.0, 25.0],     # m/s of the traffic the ego catches up with
             "ego_speed": 24.0,
@@ -154,8 +281,9 @@ class CourseHighwayEnv(HighwayEnv):
 
     # -- road and traffic ----------------------------------------------------------------
     def _create_road(self) -> None:
-        net = build_course(self.config["lanes_count"], self.config["course_cycles"],
-                           self.config["lane_width"], curves=self.config["curves"])
+        c = self.config
+        net = build_course(c["lanes_count"], c["course_cycles"], c["lane_width"], curves=c["curves"],
+                           radius_scale=c["curve_radius_scale"], s_bends=c["s_bends"])
         self.road = Road(network=net, np_random=self.np_random, record_history=self.config["show_trajectories"])
 
     def _create_vehicles(self) -> None:
@@ -230,6 +358,24 @@ class CourseHighwayEnv(HighwayEnv):
         for _ in range(min(missing, 2)):
             ahead = self.np_random.random() < 0.8
             self._spawn(self.np_random.uniform(250, 450) if ahead else -self.np_random.uniform(90, 115))
+        if self.np_random.random() < self.config["cut_in_rate"] / 60.0:
+            self._cut_in(ego_s)
+
+    def _cut_in(self, ego_s: float) -> bool:
+        """Make a car just ahead in a neighbour lane change into the ego's lane, a little slower
+        than the ego (the benchmark's ``traffic`` level)."""
+        ego, net = self.vehicle, self.road.network
+        for v in self.road.vehicles:
+            if v is ego or not isinstance(v, IDMVehicle) or v.lane_index[:2] != ego.lane_index[:2]:
+                continue
+            rel = net.station(v.lane_index, v.lane.local_coordinates(v.position)[0]) - ego_s
+            if abs(v.lane_index[2] - ego.lane_index[2]) == 1 and 20 < rel < 40:
+                v.target_lane_index = ego.lane_index
+                v.enable_lane_change = False
+                v.target_speed = max(ego.speed - self.np_random.uniform(0.0, 3.0), 10.0)
+                self._slowed.append((self.time + 10.0, v))       # free again after 10 s
+                return True
+        return False
 
     def step(self, action):
         result = super().step(action)
@@ -253,10 +399,3 @@ class CourseHighwayEnv(HighwayEnv):
 
     def _is_truncated(self) -> bool:
         return bool(self.time >= self.config["duration"] or self.ego_station() > self.road.network.length - 300)
-
-
-def register() -> None:
-    """Register ``e2e-course-highway-v0`` with gymnasium (idempotent)."""
-    import gymnasium as gym
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="e2e_course.scenario:CourseHighwayEnv")

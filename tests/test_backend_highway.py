@@ -1,21 +1,12 @@
-import gymnasium as gym
+"""The highway backend: the course's env behind the backend protocol (status, failures, views)."""
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 from e2e_course.backends import BackendError, make_backend
-from e2e_course.backends.highway import FRAME_SHAPE, HighwayBackend
+from e2e_course.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
-from e2e_course.scenario import ENV_ID, build_course, register
-
-
-def test_course_env_passes_gymnasium_checker():
-    register()
-    env = gym.make(ENV_ID, config={"vehicles_count": 5, "course_cycles": 1})
-    check_env(env.unwrapped, skip_render_check=True)
-    cfg = env.unwrapped.config
-    assert cfg["policy_frequency"] == cfg["simulation_frequency"] >= 10
-    assert cfg["action"]["type"] == "ContinuousAction"
+from e2e_course.scenario import build_course, course_plan
+from e2e_course.views import TOPDOWN_SHAPE, ViewError
 
 
 def test_course_has_left_and_right_curves_of_highway_radius():
@@ -42,7 +33,7 @@ def test_frames_are_headless_coloured_and_views_differ_in_a_curve():
         for _ in range(20):
             obs = b.step(Controls(8, 20))
         frames[view] = obs.frame
-        assert obs.frame.shape == FRAME_SHAPE and obs.frame.dtype == np.uint8
+        assert obs.frame.shape == TOPDOWN_SHAPE and obs.frame.dtype == np.uint8
         assert obs.frame.std() > 5          # not all black (what the dummy SDL video driver gives)
         b.close()
     # in a curve, the heading-aligned view keeps the lane markings horizontal; the world view does not
@@ -89,15 +80,15 @@ def test_status_reports_car_ahead_and_curvature():
 
 
 def test_stock_highway_v0_stays_selectable():
-    b = HighwayBackend(env_id="highway-v0", scenario={"vehicles_count": 5})
+    b = HighwayBackend(road="highway-v0", view="heading", scenario={"vehicles_count": 5})
     obs = b.step(Controls(0, 20)) if b.reset(seed=0) else None
-    assert obs.frame.shape == FRAME_SHAPE and obs.status.lane_width == pytest.approx(4.0)
+    assert obs.frame.shape == TOPDOWN_SHAPE and obs.status.lane_width == pytest.approx(4.0)
 
 
 def test_unknown_backend_and_view():
     with pytest.raises(BackendError, match="carla"):
         make_backend("carla")
-    with pytest.raises(ValueError, match="view"):
+    with pytest.raises(ViewError, match="view must be one of .*cockpit"):
         HighwayBackend(view="cockpit")
 
 
@@ -105,3 +96,15 @@ def test_same_seed_same_frames():
     a = HighwayBackend(scenario={"vehicles_count": 6}).reset(seed=5).frame
     b = HighwayBackend(scenario={"vehicles_count": 6}).reset(seed=5).frame
     assert np.array_equal(a, b)
+
+
+def test_tight_curves_and_s_bends_stay_within_the_index_heading():
+    plan = course_plan(cycles=1, radius_scale=0.5, s_bends=True)
+    radii = [p[1] for p in plan if p[0] != "S"]
+    assert min(radii) == pytest.approx(250.0) and max(radii) == pytest.approx(450.0)
+    heading = 0.0
+    for p in plan:
+        if p[0] != "S":
+            heading += (1 if p[0] == "R" else -1) * p[2]
+            assert abs(heading) <= 25
+    assert heading == 0

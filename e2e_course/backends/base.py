@@ -49,4 +49,9 @@ class Backend(Protocol):
 
     def step(self, controls: Controls) -> Observation: ...
 
+    def intervene(self) -> Observation:
+        """A safety driver's takeover after a failure: back on the lane centre (highway-env), or
+        wait for the person to hand back (GTA V); returns the observation after it."""
+        ...
+
     def close(self) -> None: ...
