@@ -1,19 +1,28 @@
-"""Training PilotNet and the VGG-19 head the paper's way: MSE, Adam, batch 128, up to 20
-epochs, early stopping (notebook 03; ``e2e-course train``; the pipeline of notebook 04).
+"""Training the paper's way: MSE, Adam, batch 128, up to 20 epochs, early stopping (notebook 03;
+``e2e-course train``; the pipeline).
 
-Both models get the same frames: the same episode-level split, the same balancing, the
-same augmentation probabilities. The run folder holds ``best.pt`` (lowest validation loss),
-``last.pt`` (model + optimizer + history, for ``resume=True``), ``history.json`` and
-``history.csv``. VGG-19's frozen conv features come from :mod:`e2e_course.features`.
+The steps, each a function a lesson can show:
+
+1. :class:`TrainConfig` holds every setting (its ``to_dict()`` is what history and checkpoints record);
+2. :func:`prepare_indices`: the episode-level split, then balancing of the training side;
+3. :func:`build_model_for`: the network (and, for transfer models, the frozen backbone's weights);
+4. :func:`frame_inputs` / :func:`feature_inputs`: batches of pre-processed frames, or of cached
+   frozen-backbone features (transfer models train only their head);
+5. :func:`fit_epoch`: one pass of loss, backward and optimiser step;
+6. :func:`evaluate_loss`: validation MSE and RMSE in the paper's units;
+7. :func:`save_epoch`: ``best.pt`` (lowest validation loss), ``last.pt`` (model + optimiser + state,
+   for ``resume=True``), ``history.json`` and ``history.csv``;
+8. :func:`train`: the loop over epochs with early stopping, resumable.
 """
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +31,23 @@ import torch.nn.functional as F
 
 from .augment import Augmenter
 from .balance import BalanceConfig, balance
-from .checkpoint import (CheckpointError, check_compatible, dataset_hash, load_checkpoint, make_meta,
-                         save_checkpoint)
+from .checkpoint import (
+    CheckpointError,
+    check_compatible,
+    dataset_hash,
+    load_checkpoint,
+    make_meta,
+    save_checkpoint,
+)
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .data import FrameDataset, make_loader, split_by_episode
-from .dataset import DrivingDataset, open_dataset
+from .dataset import DrivingDataset, dataset_view, open_dataset
+from .device import pick_device
+from .errors import CourseError
+from .files import atomic_write_bytes, atomic_write_json
 from .models import build_model, count_parameters
 from .preprocess import config_for_dataset
 from .presets import get_preset
-from .recorder import atomic_write_bytes, atomic_write_json
 
 # The colour pipeline per model (notebook 03 explains the choice for VGG-19).
 DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet"}
@@ -38,10 +55,276 @@ HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_rmse_steering", "val_r
                   "train_seconds", "val_seconds", "images_per_s", "wall_seconds")
 
 
-class TrainError(RuntimeError):
+class TrainError(CourseError, RuntimeError):
     """A run that cannot start or go on (run folder in use, nothing to resume, ...)."""
 
 
+class NonFiniteLoss(TrainError):
+    """The loss became NaN or infinite: the run stops, the last good checkpoint is kept."""
+
+
+# -- 1. the settings --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a training run. :meth:`from_preset` fills sizes from a preset."""
+
+    model: str = "pilotnet"
+    epochs: int = 8
+    batch_size: int = 128
+    lr: float = 1e-3
+    patience: int = 3
+    seed: int = 0
+    train_frames: int | None = None       # cap on each side of the split (random frames within it)
+    val_frames: int | None = None
+    val_fraction: float | None = None     # None: train_frames : val_frames
+    colour: str | None = None             # None: the model's own (DEFAULT_COLOUR)
+    model_config: dict = field(default_factory=dict)
+    balance: BalanceConfig | None = BalanceConfig()
+    augment: Augmenter | None = None      # None: flip and darken along the dataset view's axis
+    feature_cache: bool = True            # transfer models: train the head on cached features
+    variants: tuple = ("original", "flip")
+    weights: str | None = None            # VGG-19 ImageNet file (default: torchvision's cache)
+    allow_random_init: bool = False
+    num_workers: int = 0
+    device: str | None = None             # None or "auto": CUDA, then Apple's mps, then CPU
+    preset: str = "laptop"
+
+    @classmethod
+    def from_preset(cls, preset=None, **overrides) -> "TrainConfig":
+        """Sizes from the preset (an override of None keeps the preset's size), the rest as given."""
+        p = get_preset(preset)
+        sizes = dict(epochs=p.epochs, batch_size=p.batch_size, patience=p.patience, train_frames=p.train_frames,
+                     val_frames=p.val_frames)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise TrainError(f"unknown training setting(s) {unknown}; expected some of {sorted(known)}")
+        given = {k: v for k, v in overrides.items() if not (k in sizes and v is None)}
+        return cls(**{**sizes, "preset": p.name, **given})
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["variants"] = list(self.variants)
+        return d
+
+
+# -- 2. the frames both models share ----------------------------------------------------------------
+def _subset(idx: np.ndarray, n: int | None, seed: int) -> np.ndarray:
+    if n is None or len(idx) <= n:
+        return idx
+    return np.sort(np.random.default_rng(seed).choice(idx, size=n, replace=False))
+
+
+def prepare_indices(ds, config: TrainConfig):
+    """(train indices after balancing, val indices, balance report): the frames every model shares.
+
+    Episode-level split at the train:val ratio; each side capped at the frame counts (random
+    frames within the side); balancing on the training side only.
+    """
+    ratio = (config.train_frames or 70_000, config.val_frames or 15_000)
+    split = split_by_episode(ds, val_fraction=config.val_fraction, ratio=ratio, seed=config.seed)
+    train_idx = _subset(split.train, config.train_frames, config.seed)
+    val_idx = _subset(split.val, config.val_frames, config.seed + 1)
+    report = None
+    if config.balance is not None:
+        train_idx, report = balance(ds.controls, ds.strategies, config.balance, seed=config.seed, indices=train_idx)
+    return train_idx, val_idx, report
+
+
+# -- 3. the network ------------------------------------------------------------------------------------
+def build_model_for(config: TrainConfig, log=print):
+    """(model, weights info or None): the network, with ImageNet weights in a transfer model's backbone."""
+    torch.manual_seed(config.seed)
+    model = build_model(config.model, **config.model_config)
+    weights_info = None
+    if config.model == "vgg19":
+        from .weights import load_vgg19_weights
+        weights_info = load_vgg19_weights(model, config.weights, allow_random_init=config.allow_random_init,
+                                          seed=config.seed)
+        if not weights_info.pretrained and log:
+            log("WARNING: VGG-19 conv layers are RANDOM (no ImageNet weights; allow_random_init=True). "
+                "This run tests the code path, not transfer learning.")
+    return model, weights_info
+
+
+# -- 4. batches ------------------------------------------------------------------------------------------
+@dataclass
+class Inputs:
+    """What the loop feeds: ``forward(x)`` on batches from ``epoch(e)`` (training) and ``val()``."""
+
+    forward: object
+    epoch: object
+    val: object
+    n_batches: int
+    feature_seconds: float = 0.0
+    cache_report: str | None = None
+
+
+def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device) -> Inputs:
+    """Batches of pre-processed (and, for training, augmented) frames: the whole network trains."""
+    def epoch(e):
+        fd = FrameDataset(ds, train_idx, pre, augmenter, seed=config.seed * 1000 + e)
+        for x, y in make_loader(fd, batch_size=config.batch_size, shuffle=True, seed=config.seed * 1000 + e,
+                                num_workers=config.num_workers, pin_memory=device.type == "cuda"):
+            yield x.to(device, non_blocking=True), y.to(device, non_blocking=True)
+
+    val_loader = make_loader(FrameDataset(ds, val_idx, pre, None), batch_size=config.batch_size, shuffle=False)
+    return Inputs(model, epoch, lambda: ((x.to(device), y.to(device)) for x, y in val_loader),
+                  math.ceil(len(train_idx) / config.batch_size))
+
+
+class FeatureBatches:
+    """Batches of cached backbone features: each frame's variant drawn per epoch like the Augmenter."""
+
+    def __init__(self, fs, labels: np.ndarray, indices, variants_p: dict, batch_size: int, seed: int, device):
+        self.labels, self.indices = labels, np.asarray(indices)
+        self.names = list(variants_p)
+        p = np.asarray([variants_p[v] for v in self.names], np.float64)
+        self.p = p / p.sum()
+        self.batch_size, self.seed, self.device = batch_size, seed, device
+        self.arrays = {v: np.asarray(fs.arrays[v]) for v in self.names}   # into RAM (1 GB/variant at paper scale)
+        self.rows = {v: fs.rows(v, self.indices) for v in self.names}       # frame k -> its row per variant
+
+    def epoch(self, epoch: int, shuffle: bool = True):
+        rng = np.random.default_rng([self.seed, epoch])
+        order = rng.permutation(len(self.indices)) if shuffle else np.arange(len(self.indices))
+        choice = rng.choice(len(self.names), size=len(order), p=self.p) if shuffle else np.zeros(len(order), int)
+        for s in range(0, len(order), self.batch_size):
+            k, var = order[s:s + self.batch_size], choice[s:s + self.batch_size]
+            x = np.empty((len(k), *self.arrays[self.names[0]].shape[1:]), np.float32)
+            y = self.labels[self.indices[k]].copy()
+            for j, name in enumerate(self.names):
+                m = var == j
+                if m.any():
+                    x[m] = self.arrays[name][self.rows[name][k[m]]]
+                    if "flip" in name:
+                        y[m, 0] *= -1
+            yield torch.from_numpy(x).to(self.device), torch.from_numpy(y).to(self.device)
+
+    def __len__(self):
+        return math.ceil(len(self.indices) / self.batch_size)
+
+
+def variant_probabilities(variants, aug: Augmenter) -> dict:
+    """How often each cached variant stands in for a frame: the Augmenter's flip/darken odds."""
+    pf = aug.p_flip if "flip" in variants else 0.0
+    pd = aug.p_darken if "dark" in variants else 0.0
+    p = {"original": (1 - pf) * (1 - pd), "flip": pf * (1 - pd), "dark": (1 - pf) * pd, "flip_dark": pf * pd}
+    return {v: p[v] for v in variants if p[v] > 0}
+
+
+def feature_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, weights_info,
+                   cache_dir, progress, log) -> Inputs:
+    """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
+    from .features import cached_features
+    fs = cached_features(ds, model.features, pre, weights_info.identity, config.variants, cache_dir,
+                         augment_indices=train_idx, device=device, progress=progress, log=log)
+    labels = (ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
+    train_b = FeatureBatches(fs, labels, train_idx, variant_probabilities(config.variants, augmenter),
+                             config.batch_size, config.seed, device)
+    val_b = FeatureBatches(fs, labels, val_idx, {"original": 1.0}, config.batch_size, config.seed, device)
+    return Inputs(model.head, train_b.epoch, lambda: val_b.epoch(0, shuffle=False), len(train_b),
+                  fs.seconds, fs.report())
+
+
+# -- 5. and 6. one epoch, and the validation loss -------------------------------------------------
+def fit_epoch(forward, batches, optimizer) -> tuple[float, int]:
+    """One pass over the training batches: MSE loss, backward, optimiser step.
+    Returns (mean loss, frames seen); raises :class:`NonFiniteLoss` at the first NaN/inf loss."""
+    total, count = 0.0, 0
+    for b, (x, y) in enumerate(batches):
+        loss = F.mse_loss(forward(x), y)
+        if not torch.isfinite(loss):
+            raise NonFiniteLoss(f"loss became {loss.item()} at batch {b} (try a lower learning rate)")
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        total, count = total + loss.item() * len(y), count + len(y)
+    return total / max(count, 1), count
+
+
+@torch.no_grad()
+def evaluate_loss(forward, batches) -> tuple[float, float, float]:
+    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches."""
+    se, n = torch.zeros(2, dtype=torch.float64), 0
+    for x, y in batches:
+        se += ((forward(x).float() - y) ** 2).sum(0).double().cpu()
+        n += len(y)
+    mse = se / max(n, 1)
+    return float(mse.mean()), float(mse[0].sqrt()) * STEERING_MAX, float(mse[1].sqrt()) * THROTTLE_MAX
+
+
+# -- 7. what an epoch leaves on disk -----------------------------------------------------------------
+@dataclass
+class TrainState:
+    """Where a run stands: restored from ``last.pt`` on resume."""
+
+    history: list = field(default_factory=list)
+    best_val: float = math.inf
+    best_epoch: int | None = None
+    bad_epochs: int = 0
+    start_epoch: int = 1
+    wall_seconds: float = 0.0        # earlier sessions of a resumed run
+    stopped: str | None = None       # early_stopping once it stopped early
+
+    def update(self, row: dict) -> bool:
+        """Add an epoch's row; True if it is the best so far."""
+        self.history.append(row)
+        improved = row["val_loss"] < self.best_val
+        if improved:
+            self.best_val, self.best_epoch, self.bad_epochs = row["val_loss"], row["epoch"], 0
+        else:
+            self.bad_epochs += 1
+        return improved
+
+    def to_dict(self, optimizer) -> dict:
+        return {"optimizer": optimizer.state_dict(), "history": self.history, "best_val": self.best_val,
+                "best_epoch": self.best_epoch, "bad_epochs": self.bad_epochs, "wall_seconds": self.wall_seconds,
+                "stopped": self.stopped}
+
+
+def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=print) -> TrainState:
+    """Model and optimiser from ``last.pt`` (checked against this run's settings) and the run's state."""
+    ckpt = load_checkpoint(last_path)
+    check_compatible(ckpt["meta"], last_path, model_kind=meta_expected["model_kind"],
+                     preprocess=meta_expected["preprocess"], dataset_hash=meta_expected["dataset_hash"])
+    if ckpt["meta"].get("weights") != meta_expected["weights"]:
+        raise CheckpointError(f"{last_path}: trained with weights {ckpt['meta'].get('weights')}, "
+                              f"this run has {meta_expected['weights']}")
+    raw = ckpt.get("train_state")
+    if not isinstance(raw, dict) or "optimizer" not in raw:
+        raise CheckpointError(f"{last_path}: no train_state (optimizer, history) to resume from")
+    try:
+        model.load_state_dict(ckpt["state_dict"])
+        optimizer.load_state_dict(raw["optimizer"])
+    except (RuntimeError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"{last_path}: cannot resume ({str(exc).splitlines()[0]})") from None
+    state = TrainState(list(raw["history"]), float(raw["best_val"]), raw["best_epoch"], int(raw["bad_epochs"]),
+                       int(ckpt["meta"]["epoch"]) + 1, float(raw.get("wall_seconds", 0.0)), raw.get("stopped"))
+    if log:
+        log(f"resuming {last_path.parent} after epoch {state.start_epoch - 1} "
+            f"(best val {state.best_val:.4f} at epoch {state.best_epoch})")
+    return state
+
+
+def write_history(run_dir: Path, history: list, info: dict) -> None:
+    atomic_write_json(run_dir / "history.json", {"info": info, "epochs": history})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=HISTORY_FIELDS, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(history)
+    atomic_write_bytes(run_dir / "history.csv", lambda f: f.write(buf.getvalue().encode()))
+
+
+def save_epoch(run_dir: Path, model, meta: dict, state: TrainState, optimizer, improved: bool, info: dict) -> None:
+    """``best.pt`` when the epoch improved, always ``last.pt`` and the history."""
+    if improved:
+        save_checkpoint(run_dir / "best.pt", model, meta)
+    save_checkpoint(run_dir / "last.pt", model, meta, train_state=state.to_dict(optimizer))
+    write_history(run_dir, state.history, info)
+
+
+# -- 8. the whole run --------------------------------------------------------------------------------
 @dataclass
 class TrainResult:
     run_dir: Path
@@ -55,7 +338,7 @@ class TrainResult:
     trainable_params: int
     frozen_params: int
     wall_seconds: float          # all epochs, this and earlier (resumed) sessions
-    feature_seconds: float = 0.0  # VGG-19: computing the frozen features (0 on a cache hit)
+    feature_seconds: float = 0.0  # transfer models: computing the frozen features (0 on a cache hit)
     info: dict = field(default_factory=dict)
 
     @property
@@ -65,301 +348,128 @@ class TrainResult:
         return (row["val_rmse_steering"], row["val_rmse_throttle"]) if row else (math.nan, math.nan)
 
 
-def pick_device(device=None) -> torch.device:
-    """``device`` if given, else CUDA when present, else CPU."""
-    if device is not None:
-        return torch.device(device)
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-
-
-def _loss(pred: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    return F.mse_loss(pred, y)
-
-
-def _subset(idx: np.ndarray, n: int | None, seed: int) -> np.ndarray:
-    if n is None or len(idx) <= n:
-        return idx
-    return np.sort(np.random.default_rng(seed).choice(idx, size=n, replace=False))
-
-
-def prepare_indices(ds, preset, seed: int = 0, balance_config: BalanceConfig | None = BalanceConfig(),
-                    val_fraction: float | None = None, train_frames: int | None = None,
-                    val_frames: int | None = None):
-    """(train indices after balancing, val indices, balance report): the frames both models share.
-
-    Episode-level split at the preset's train:val ratio; each side capped at the preset's
-    frame counts (random frames within the side); balancing on the training side only.
-    """
-    split = split_by_episode(ds, val_fraction=val_fraction, ratio=(preset.train_frames, preset.val_frames), seed=seed)
-    train_idx = _subset(split.train, train_frames or preset.train_frames, seed)
-    val_idx = _subset(split.val, val_frames or preset.val_frames, seed + 1)
-    report = None
-    if balance_config is not None:
-        train_idx, report = balance(ds.controls, ds.strategies, balance_config, seed=seed, indices=train_idx)
-    return train_idx, val_idx, report
-
-
-class _FeatureBatches:
-    """Batches of cached VGG-19 features: each frame's variant drawn per epoch like the Augmenter."""
-
-    def __init__(self, fs, labels: np.ndarray, indices, variants_p: dict, batch_size: int, seed: int, device):
-        self.fs, self.labels, self.indices = fs, labels, np.asarray(indices)
-        self.names = list(variants_p)
-        p = np.asarray([variants_p[v] for v in self.names], np.float64)
-        self.p = p / p.sum()
-        self.batch_size, self.seed, self.device = batch_size, seed, device
-        self.arrays = {v: np.asarray(fs.arrays[v]) for v in self.names}   # into RAM (1 GB/variant at paper scale)
-        self.rows = {v: fs.rows(v, self.indices) for v in self.names}       # frame k -> its row per variant
-
-    def epoch(self, epoch: int, shuffle: bool = True):
-        rng = np.random.default_rng([self.seed, epoch])
-        order = rng.permutation(len(self.indices)) if shuffle else np.arange(len(self.indices))
-        choice = rng.choice(len(self.names), size=len(order), p=self.p) if shuffle else np.zeros(len(order), int)
-        for s in range(0, len(order), self.batch_size):
-            k = order[s:s + self.batch_size]
-            idx, var = self.indices[k], choice[s:s + self.batch_size]
-            x = np.empty((len(k), *self.arrays[self.names[0]].shape[1:]), np.float32)
-            y = self.labels[idx].copy()
-            for j, name in enumerate(self.names):
-                m = var == j
-                if m.any():
-                    x[m] = self.arrays[name][self.rows[name][k[m]]]
-                    if "flip" in name:
-                        y[m, 0] *= -1
-            yield torch.from_numpy(x).to(self.device), torch.from_numpy(y).to(self.device)
-
-    def __len__(self):
-        return math.ceil(len(self.indices) / self.batch_size)
-
-
-def _variant_probabilities(variants, aug: Augmenter) -> dict:
-    pf = aug.p_flip if "flip" in variants else 0.0
-    pd = aug.p_darken if "dark" in variants else 0.0
-    p = {"original": (1 - pf) * (1 - pd), "flip": pf * (1 - pd), "dark": (1 - pf) * pd, "flip_dark": pf * pd}
-    return {v: p[v] for v in variants if p[v] > 0}
-
-
-@torch.no_grad()
-def _evaluate(forward, batches) -> tuple[float, float, float]:
-    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches."""
-    se, n = torch.zeros(2, dtype=torch.float64), 0
-    for x, y in batches:
-        se += ((forward(x).float() - y) ** 2).sum(0).double().cpu()
-        n += len(y)
-    mse = se / max(n, 1)
-    return float(mse.mean()), float(mse[0].sqrt()) * STEERING_MAX, float(mse[1].sqrt()) * THROTTLE_MAX
-
-
-def _write_history(run_dir: Path, history: list, info: dict) -> None:
-    atomic_write_json(run_dir / "history.json", {"info": info, "epochs": history})
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=HISTORY_FIELDS, extrasaction="ignore")
-    w.writeheader()
-    w.writerows(history)
-    atomic_write_bytes(run_dir / "history.csv", lambda f: f.write(buf.getvalue().encode()))
+def _epoch_row(epoch, loss, count, train_s, val, val_s, wall) -> dict:
+    return {"epoch": epoch, "train_loss": loss, "val_loss": val[0], "val_rmse_steering": val[1],
+            "val_rmse_throttle": val[2], "train_seconds": train_s, "val_seconds": val_s,
+            "images_per_s": count / max(train_s, 1e-9), "wall_seconds": wall}
 
 
 def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs/pilotnet", preset=None,
-          epochs: int | None = None, batch_size: int | None = None, resume: bool = False,
-          weights: str | os.PathLike | None = None, allow_random_init: bool = False, lr: float = 1e-3,
-          patience: int | None = None, seed: int = 0, device=None, model_config: dict | None = None,
-          colour: str | None = None, balance_config: BalanceConfig | None = BalanceConfig(),
-          augmenter: Augmenter | None = None, val_fraction: float | None = None,
-          train_frames: int | None = None, val_frames: int | None = None,
-          feature_cache: bool = True, variants=("original", "flip"), cache_dir=None,
-          num_workers: int = 0, progress: bool = True, log=print) -> TrainResult:
-    """Train ``model_kind`` ("pilotnet" or "vgg19") on the dataset ``data`` (folder or opened).
+          resume: bool = False, cache_dir=None, progress: bool = True, log=print, **overrides) -> TrainResult:
+    """Train ``model_kind`` on the dataset ``data`` (folder or opened) into ``out_dir``.
 
-    ``preset`` (name or :class:`~e2e_course.presets.Preset`) gives epochs, batch size,
-    patience and frame counts; the keyword arguments override it. ``resume=True`` continues
-    from ``out_dir/last.pt``. VGG-19 needs ImageNet weights (``weights`` path or torchvision's
-    cache) unless ``allow_random_init``; ``feature_cache=False`` reruns the frozen convs on
-    every batch (the slow way, for comparison).
+    ``preset`` (a name, a :class:`~e2e_course.presets.Preset` or a whole :class:`TrainConfig`)
+    gives the sizes; ``overrides`` are :class:`TrainConfig` fields (``epochs=6``, ``seed=1``,
+    ``allow_random_init=True``, ``balance=None`` to switch balancing off, ...).
+    ``resume=True`` continues from ``out_dir/last.pt``.
     """
     t_start = time.perf_counter()
     ds = data if isinstance(data, DrivingDataset) else open_dataset(data)
-    preset = preset if hasattr(preset, "epochs") else get_preset(preset)
-    epochs = int(epochs or preset.epochs)
-    batch_size = int(batch_size or preset.batch_size)
-    patience = int(patience if patience is not None else preset.patience)
-    dev = pick_device(device)
-    run_dir = Path(out_dir)
-    last_path, best_path = run_dir / "last.pt", run_dir / "best.pt"
-    if last_path.exists() and not resume:
+    cfg = (replace(preset, model=model_kind, **overrides) if isinstance(preset, TrainConfig)
+           else TrainConfig.from_preset(preset, model=model_kind, **overrides))
+    run_dir, device = Path(out_dir), pick_device(cfg.device)
+    if (run_dir / "last.pt").exists() and not resume:
         raise TrainError(f"{run_dir}: already holds a run (last.pt); pass --resume to continue it "
                          "or choose another --out")
-
-    config = config_for_dataset(ds, colour=colour or DEFAULT_COLOUR.get(model_kind, "yuv"))
+    pre = config_for_dataset(ds, colour=cfg.colour or DEFAULT_COLOUR.get(cfg.model, "yuv"))
     mhash = dataset_hash(ds.manifest)
-    train_idx, val_idx, report = prepare_indices(ds, preset, seed, balance_config, val_fraction,
-                                                 train_frames, val_frames)
-    augmenter = augmenter or Augmenter.for_backend(ds.manifest.get("backend", "highway"))
-    torch.manual_seed(seed)
-    model = build_model(model_kind, **(model_config or {}))
-    weights_info = None
-    if model_kind == "vgg19":
-        from .weights import load_vgg19_weights
-        weights_info = load_vgg19_weights(model, weights, allow_random_init=allow_random_init, seed=seed)
-        if not weights_info.pretrained and log:
-            log("WARNING: VGG-19 conv layers are RANDOM (no ImageNet weights; allow_random_init=True). "
-                "This run tests the code path, not transfer learning.")
-    model.to(dev)
+    train_idx, val_idx, _ = prepare_indices(ds, cfg)
+    aug = cfg.augment or Augmenter.for_view(dataset_view(ds.manifest))
+    model, weights_info = build_model_for(cfg, log)
+    model.to(device)
     run_dir.mkdir(parents=True, exist_ok=True)
-    trainable, frozen = count_parameters(model)
-    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
-
-    history, best_val, best_epoch, bad_epochs, start_epoch, prior_wall = [], math.inf, None, 0, 1, 0.0
-    if resume and last_path.exists():
-        ckpt = load_checkpoint(last_path)
-        check_compatible(ckpt["meta"], last_path, model_kind=model_kind, preprocess=config.to_dict(),
-                         dataset_hash=mhash)
-        if ckpt["meta"].get("weights") != (weights_info.identity if weights_info else None):
-            raise CheckpointError(f"{last_path}: trained with weights {ckpt['meta'].get('weights')}, "
-                                  f"this run has {weights_info.identity if weights_info else None}")
-        state = ckpt.get("train_state")
-        if not isinstance(state, dict) or "optimizer" not in state:
-            raise CheckpointError(f"{last_path}: no train_state (optimizer, history) to resume from")
-        try:
-            model.load_state_dict(ckpt["state_dict"])
-            opt.load_state_dict(state["optimizer"])
-        except (RuntimeError, ValueError, KeyError) as exc:
-            raise CheckpointError(f"{last_path}: cannot resume ({str(exc).splitlines()[0]})") from None
-        history = list(state["history"])
-        best_val, best_epoch, bad_epochs = float(state["best_val"]), state["best_epoch"], int(state["bad_epochs"])
-        start_epoch = int(ckpt["meta"]["epoch"]) + 1
-        prior_wall = float(state.get("wall_seconds", 0.0))
-        if log:
-            log(f"resuming {run_dir} after epoch {start_epoch - 1} (best val {best_val:.4f} at epoch {best_epoch})")
-        if state.get("stopped") == "early_stopping":
-            start_epoch = epochs + 1  # nothing more to do: it already stopped early
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
+    common = dict(weights=weights_info.identity if weights_info else None, preset=cfg.preset,
+                  weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
+                  frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"),
+                  view=dataset_view(ds.manifest), train_config=cfg.to_dict())
+    state = TrainState()
+    if resume and (run_dir / "last.pt").exists():
+        state = resume_state(run_dir / "last.pt", model, opt, {"model_kind": cfg.model, "preprocess": pre.to_dict(),
+                                                                "dataset_hash": mhash, **common}, log)
     elif resume and log:
         log(f"{run_dir}: nothing to resume (no last.pt); starting a new run")
-
-    # -- inputs: cached features for VGG-19, frames otherwise ---------------------------------
-    feature_seconds, fs = 0.0, None
-    labels = (ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
-    if model_kind == "vgg19" and feature_cache:
-        from .features import cached_features
-        fs = cached_features(ds, model.features, config, weights_info.identity, variants, cache_dir,
-                             augment_indices=train_idx, device=dev, progress=progress, log=log)
-        feature_seconds = fs.seconds
-        train_batches = _FeatureBatches(fs, labels, train_idx, _variant_probabilities(variants, augmenter),
-                                        batch_size, seed, dev)
-        val_batches = _FeatureBatches(fs, labels, val_idx, {"original": 1.0}, batch_size, seed, dev)
-        forward = model.head
-        epoch_batches = lambda e: train_batches.epoch(e)              # noqa: E731
-        val_iter = lambda: val_batches.epoch(0, shuffle=False)        # noqa: E731
-        n_batches = len(train_batches)
+    if cfg.model == "vgg19" and cfg.feature_cache:
+        inputs = feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
+                                progress, log)
     else:
-        forward = model
-
-        def epoch_batches(e):
-            fd = FrameDataset(ds, train_idx, config, augmenter, seed=seed * 1000 + e)
-            for x, y in make_loader(fd, batch_size=batch_size, shuffle=True, seed=seed * 1000 + e,
-                                    num_workers=num_workers):
-                yield x.to(dev), y.to(dev)
-
-        val_loader = make_loader(FrameDataset(ds, val_idx, config, None), batch_size=batch_size, shuffle=False)
-        val_iter = lambda: ((x.to(dev), y.to(dev)) for x, y in val_loader)  # noqa: E731
-        n_batches = math.ceil(len(train_idx) / batch_size)
-
-    info = {"model_kind": model_kind, "model_config": model.config, "preprocess": config.to_dict(),
-            "dataset": str(ds.root), "dataset_hash": mhash, "preset": preset.name, "epochs": epochs,
-            "batch_size": batch_size, "lr": lr, "patience": patience, "seed": seed, "device": str(dev),
-            "train_frames": int(len(train_idx)), "val_frames": int(len(val_idx)),
-            "trainable_params": trainable, "frozen_params": frozen,
-            "weights": weights_info.to_dict() if weights_info else None,
-            "feature_cache": (fs.report() if fs else None), "feature_seconds": feature_seconds,
-            "augmenter": asdict(augmenter), "variants": list(variants) if fs else None,
-            "balance": balance_config.to_dict() if balance_config else None}
+        inputs = frame_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device)
+    trainable, frozen = count_parameters(model)
+    info = {"model_kind": cfg.model, "model_config": model.config, "preprocess": pre.to_dict(), "dataset": str(ds.root),
+            "dataset_hash": mhash, "train_config": cfg.to_dict(), "device": str(device),
+            "train_frames": int(len(train_idx)), "val_frames": int(len(val_idx)), "trainable_params": trainable,
+            "frozen_params": frozen, "weights": weights_info.to_dict() if weights_info else None,
+            "feature_cache": inputs.cache_report, "feature_seconds": inputs.feature_seconds,
+            "augmenter": asdict(aug), "variants": list(cfg.variants) if inputs.cache_report else None}
     if log:
-        log(f"{model_kind}: {trainable:,} trainable + {frozen:,} frozen parameters | {len(train_idx)} train / "
-            f"{len(val_idx)} val frames | {epochs} epochs, batch {batch_size}, device {dev}")
+        log(f"{cfg.model}: {trainable:,} trainable + {frozen:,} frozen parameters | {len(train_idx)} train / "
+            f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {device}")
+    stopped = run_epochs(model, inputs, opt, state, cfg, run_dir, pre, mhash, common, info, t_start, progress, log)
+    best, last = run_dir / "best.pt", run_dir / "last.pt"
+    wall = state.history[-1]["wall_seconds"] if state.history else state.wall_seconds + time.perf_counter() - t_start
+    return TrainResult(run_dir, cfg.model, best if best.exists() else None, last if last.exists() else None,
+                       state.history, state.best_epoch, state.best_val, stopped, trainable, frozen, wall,
+                       inputs.feature_seconds, info)
 
-    from tqdm import tqdm
-    stopped = "early_stopping" if resume and last_path.exists() and start_epoch > epochs and bad_epochs >= patience \
-        else "completed"
-    for epoch in range(start_epoch, epochs + 1):
-        torch.manual_seed(seed * 1000 + epoch)      # dropout: same stream whether resumed or not
+
+def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, run_dir: Path, pre, mhash,
+               common: dict, info: dict, t_start: float, progress: bool, log) -> str:
+    """The epoch loop with early stopping; returns how it stopped."""
+    from tqdm.auto import tqdm
+    if state.stopped == "early_stopping":
+        if log:
+            log(f"{run_dir}: already stopped early at epoch {state.history[-1]['epoch']}; nothing to do")
+        return "early_stopping"
+    stopped = "completed"
+    for epoch in range(state.start_epoch, cfg.epochs + 1):
+        torch.manual_seed(cfg.seed * 1000 + epoch)      # dropout: same stream whether resumed or not
         model.train()
         t0 = time.perf_counter()
-        total, count, bad = 0.0, 0, None
-        bar = tqdm(epoch_batches(epoch), total=n_batches, desc=f"{model_kind} epoch {epoch}/{epochs}",
+        bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
                    disable=not progress, leave=False, unit="batch")
-        for b, (x, y) in enumerate(bar):
-            loss = _loss(forward(x), y)
-            if not torch.isfinite(loss):
-                bad = (epoch, b, loss.item())
-                break
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total, count = total + loss.item() * len(y), count + len(y)
-            bar.set_postfix(loss=f"{total / count:.4f}")
-        bar.close()
-        if bad is not None:
-            stopped = "non_finite_loss"
+        try:
+            loss, count = fit_epoch(inputs.forward, bar, opt)
+        except NonFiniteLoss as exc:
             if log:
-                log(f"STOPPED: loss became {bad[2]} at epoch {bad[0]}, batch {bad[1]} (try a lower learning "
-                    f"rate). Nothing from this epoch was saved; last good checkpoint: "
-                    f"{last_path if last_path.exists() else 'none'}")
-            break
-        train_seconds = time.perf_counter() - t0
+                log(f"STOPPED: {exc} in epoch {epoch}. Nothing from this epoch was saved; last good checkpoint: "
+                    f"{run_dir / 'last.pt' if (run_dir / 'last.pt').exists() else 'none'}")
+            return "non_finite_loss"
+        finally:
+            bar.close()
+        train_s = time.perf_counter() - t0
         model.eval()
-        t1 = time.perf_counter()
-        val_loss, rmse_s, rmse_t = _evaluate(forward, val_iter())
-        val_seconds = time.perf_counter() - t1
-        wall = prior_wall + (time.perf_counter() - t_start)
-        row = {"epoch": epoch, "train_loss": total / max(count, 1), "val_loss": val_loss,
-               "val_rmse_steering": rmse_s, "val_rmse_throttle": rmse_t, "train_seconds": train_seconds,
-               "val_seconds": val_seconds, "images_per_s": count / max(train_seconds, 1e-9), "wall_seconds": wall}
-        if not math.isfinite(val_loss):
-            stopped = "non_finite_loss"
+        val = evaluate_loss(inputs.forward, inputs.val())
+        if not math.isfinite(val[0]):
             if log:
-                log(f"STOPPED: validation loss is {val_loss} at epoch {epoch}; last good checkpoint kept")
-            break
-        history.append(row)
-        improved = val_loss < best_val
-        if improved:
-            best_val, best_epoch, bad_epochs = val_loss, epoch, 0
-        else:
-            bad_epochs += 1
-        meta = make_meta(model, config.to_dict(), mhash, epoch, val_loss,
-                         weights=weights_info.identity if weights_info else None,
-                         weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
-                         val_rmse_steering=rmse_s, val_rmse_throttle=rmse_t, preset=preset.name,
-                         frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"))
-        if improved:
-            save_checkpoint(best_path, model, meta)
-        early = bad_epochs >= patience and epoch < epochs
-        state = {"optimizer": opt.state_dict(), "history": history, "best_val": best_val, "best_epoch": best_epoch,
-                 "bad_epochs": bad_epochs, "wall_seconds": wall,
-                 "stopped": "early_stopping" if early else None}
-        save_checkpoint(last_path, model, meta, train_state=state)
-        _write_history(run_dir, history, info)
+                log(f"STOPPED: validation loss is {val[0]} at epoch {epoch}; last good checkpoint kept")
+            return "non_finite_loss"
+        wall = state.wall_seconds + time.perf_counter() - t_start
+        row = _epoch_row(epoch, loss, count, train_s, val, time.perf_counter() - t0 - train_s, wall)
+        improved = state.update(row)
+        early = state.bad_epochs >= cfg.patience and epoch < cfg.epochs
+        state.stopped = "early_stopping" if early else None
+        meta = make_meta(model, pre.to_dict(), mhash, epoch, val[0], val_rmse_steering=val[1],
+                         val_rmse_throttle=val[2], **common)
+        info["stopped"] = "early_stopping" if early else "running"
+        save_epoch(run_dir, model, meta, state, opt, improved, info)
         if log:
-            log(f"epoch {epoch}/{epochs}: train {row['train_loss']:.4f}  val {val_loss:.4f}  (RMSE steering "
-                f"{rmse_s:.1f}/100, throttle {rmse_t:.1f}/60)  {train_seconds:.1f} s, "
+            log(f"epoch {epoch}/{cfg.epochs}: train {loss:.4f}  val {val[0]:.4f}  (RMSE steering "
+                f"{val[1]:.1f}/100, throttle {val[2]:.1f}/60)  {train_s:.1f} s, "
                 f"{row['images_per_s']:.0f} img/s{'  *best*' if improved else ''}")
         if early:
-            stopped = "early_stopping"
             if log:
-                log(f"early stopping: no improvement for {patience} epochs (best epoch {best_epoch})")
-            break
-    if start_epoch > epochs and history and log:
-        log(f"{run_dir}: already trained to epoch {history[-1]['epoch']}; nothing to do")
-    if history and (run_dir / "history.json").exists():
+                log(f"early stopping: no improvement for {cfg.patience} epochs (best epoch {state.best_epoch})")
+            return "early_stopping"
+    if state.start_epoch > cfg.epochs and state.history and log:
+        log(f"{run_dir}: already trained to epoch {state.history[-1]['epoch']}; nothing to do")
+    if state.history:
         info["stopped"] = stopped
-        _write_history(run_dir, history, info)
-    wall = history[-1]["wall_seconds"] if history else prior_wall + time.perf_counter() - t_start
-    return TrainResult(run_dir, model_kind, best_path if best_path.exists() else None,
-                       last_path if last_path.exists() else None, history, best_epoch, best_val, stopped,
-                       trainable, frozen, wall, feature_seconds, info)
+        write_history(run_dir, state.history, info)
+    return stopped
 
 
 def load_history(run_dir: str | os.PathLike) -> list:
     """The per-epoch rows of ``run_dir/history.json``."""
-    import json
     path = Path(run_dir) / "history.json"
     if not path.is_file():
         raise TrainError(f"{path}: no history (has this run trained an epoch?)")

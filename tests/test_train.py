@@ -1,49 +1,23 @@
 import json
 
-import numpy as np
 import pytest
 import torch
+from fakes import LearnableBackend, record_labelled
 
 import e2e_course.train as train_mod
 from e2e_course import cli
-from e2e_course.backends.base import DrivingStatus, Observation
 from e2e_course.checkpoint import CheckpointError, load_checkpoint, load_model
 from e2e_course.dataset import DatasetError
+from e2e_course.models import vgg19_features
 from e2e_course.preprocess import PreprocessConfig, preprocess
 from e2e_course.train import TrainError, train
 from e2e_course.weights import WeightsMissing, random_init
-from e2e_course.models import vgg19_features
-
-from fakes import record_labelled
 
 pytestmark = pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
 
 
-class LineBackend:
-    """A learnable fake world: a bright line's row encodes steering, a patch's brightness throttle."""
-    name, frame_shape, fps = "highway", (66, 232, 3), 10.0
-
-    def reset(self, seed=None):
-        self.rng = np.random.default_rng(seed)
-        return self._obs()
-
-    def _obs(self):
-        s, t = self.rng.uniform(-80, 80), self.rng.uniform(-50, 50)
-        f = np.full(self.frame_shape, 60, np.uint8)
-        r = int(round(33 + s / 100 * 25))
-        f[r - 2:r + 3, 32:] = 250
-        f[:10, 200:] = int(128 + t * 2)
-        return Observation(f, DrivingStatus(extra={"label": (s, t)}))
-
-    def step(self, controls):
-        return self._obs()
-
-    def close(self):
-        pass
-
-
 def make_dataset(root, episodes, steps):
-    return record_labelled(root, LineBackend, episodes, steps)
+    return record_labelled(root, LearnableBackend, episodes, steps)
 
 
 @pytest.fixture(scope="module")
@@ -108,11 +82,11 @@ def test_resume_refuses_another_model_or_preprocessing(data, tmp_path):
 def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(data, tmp_path, monkeypatch):
     train(data, "pilotnet", tmp_path / "run", epochs=1, **FAST)
     before = (tmp_path / "run" / "last.pt").read_bytes()
-    monkeypatch.setattr(train_mod, "_loss", lambda p, y: (p.sum() * float("nan")))
+    monkeypatch.setattr(train_mod.F, "mse_loss", lambda p, y: (p.sum() * float("nan")))
     logs = []
     r = train(data, "pilotnet", tmp_path / "run", epochs=3, resume=True, **{**FAST, "log": logs.append})
     assert r.stopped == "non_finite_loss" and len(r.history) == 1
-    assert any("STOPPED: loss became nan at epoch 2" in m for m in logs)
+    assert any("STOPPED: loss became nan at batch 0" in m and "epoch 2" in m for m in logs)
     assert (tmp_path / "run" / "last.pt").read_bytes() == before
     assert load_checkpoint(tmp_path / "run" / "best.pt")["meta"]["epoch"] == 1
 
