@@ -20,9 +20,10 @@ import numpy as np
 
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .dataset import STRATEGIES
+from .errors import CourseError
 
 
-class BalanceError(ValueError):
+class BalanceError(CourseError, ValueError):
     """Balancing settings that do not fit the data (or leave nothing)."""
 
 
@@ -78,9 +79,9 @@ def _counts(controls, strategies, config: BalanceConfig) -> dict:
 HIST_EDGES = np.concatenate([[-1.0], np.linspace(-0.95, 0.95, 20), [1.0]])
 
 
-def text_histogram(columns: dict, edges=HIST_EDGES, width: int = 24, label: str = "steer/100") -> str:
+def side_by_side_histogram(columns: dict, edges=HIST_EDGES, width: int = 24, label: str = "steer/100") -> str:
     """Histograms of several arrays side by side as text, one line per bin:
-    ``text_histogram({"before": s0, "after": s1})``."""
+    ``side_by_side_histogram({"before": s0, "after": s1})``."""
     counts = {k: np.histogram(np.clip(v, edges[0], edges[-1]), bins=edges)[0] for k, v in columns.items()}
     lines = [f"{label:>15} " + " ".join(f"{k:>7} {'':{width}}" for k in counts)]
     for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
@@ -119,7 +120,7 @@ class BalanceReport:
         out.append("steps: " + ", ".join(f"{n} -> {k}" for n, k in self.steps))
         if self.steer_before is not None:
             out += ["", "steering histogram:",
-                    text_histogram({"before": self.steer_before, "after": self.steer_after})]
+                    side_by_side_histogram({"before": self.steer_before, "after": self.steer_after})]
         return "\n".join(out)
 
     def __str__(self) -> str:
@@ -134,15 +135,7 @@ def _resample(idx: np.ndarray, n: int, rng) -> np.ndarray:
     return np.concatenate([np.tile(idx, reps), rng.choice(idx, size=rest, replace=False)])
 
 
-def balance(controls: np.ndarray, strategies=None, config: BalanceConfig | None = None,
-            seed: int = 0, indices=None) -> tuple[np.ndarray, BalanceReport]:
-    """Indices into ``controls`` (sorted, with repeats) and the report; see the module doc.
-
-    ``controls`` is (N, 2) [steering, throttle] in paper units (``ds.controls``);
-    ``strategies`` the (N,) strategy names (``ds.strategies``); ``indices`` restricts
-    balancing to a subset (the training split).
-    """
-    config = config or BalanceConfig()
+def _checked_indices(controls: np.ndarray, strategies, indices) -> tuple:
     controls = np.asarray(controls, np.float32)
     if controls.ndim != 2 or controls.shape[1] != 2:
         raise BalanceError(f"controls must be (N, 2) [steering, throttle], got {controls.shape}")
@@ -159,46 +152,72 @@ def balance(controls: np.ndarray, strategies=None, config: BalanceConfig | None 
         raise BalanceError(f"frame {i}: label {controls[i].tolist()} is NaN or out of range")
     if len(idx) == 0:
         raise BalanceError("nothing to balance: the dataset (or split) is empty")
-    rng = np.random.default_rng(seed)
-    idx0 = idx
-    before = _counts(controls[idx], strategies[idx], config)
-    steps = []
+    return controls, strategies, idx
 
+
+def drop_straight(idx, controls, config: BalanceConfig, rng) -> np.ndarray:
+    """Step 1: drop a fraction of the straight forward-throttle frames."""
+    straight = np.flatnonzero(categories(controls[idx], config)["straight_forward"])
+    drop = rng.choice(straight, size=int(round(config.drop_straight * len(straight))), replace=False)
+    return np.delete(idx, drop)
+
+
+def copy_turns(idx, controls, config: BalanceConfig) -> np.ndarray:
+    """Step 2: ``turn_copies`` copies of every turn frame."""
+    turn = categories(controls[idx], config)["turn"]
+    return np.concatenate([idx] + [idx[turn]] * (config.turn_copies - 1))
+
+
+def cap_bins(idx, controls, config: BalanceConfig, rng) -> tuple[np.ndarray, int]:
+    """Step 3: at most a flat histogram's count in each steering bin; returns (indices, cap)."""
+    s = controls[idx, 0] / STEERING_MAX
+    b = np.clip(np.digitize(s, np.linspace(-1, 1, config.hist_bins + 1)[1:-1]), 0, config.hist_bins - 1)
+    cap = int(np.ceil(len(idx) / max(len(np.unique(b)), 1)))
+    return np.concatenate([_resample(idx[b == k], min(cap, int((b == k).sum())), rng) for k in np.unique(b)]), cap
+
+
+def match_mix(idx, strategies, config: BalanceConfig, rng) -> np.ndarray:
+    """Step 4: the named strategies keep their combined count, shared in ``target_mix`` proportions."""
+    mix = {k: float(v) for k, v in config.target_mix.items() if v > 0}
+    named = np.isin(strategies[idx], list(mix))
+    missing = [k for k in mix if not (strategies[idx] == k).any()]
+    if missing:
+        raise BalanceError(f"target_mix asks for {missing} but the data holds no such frames "
+                           f"(it has {sorted(set(strategies[idx].tolist()))}); record them or change target_mix")
+    total, weight = int(named.sum()), sum(mix.values())
+    parts = [idx[~named]] + [_resample(idx[strategies[idx] == k], int(round(total * v / weight)), rng)
+                             for k, v in mix.items()]
+    return np.concatenate(parts)
+
+
+def balance(controls: np.ndarray, strategies=None, config: BalanceConfig | None = None,
+            seed: int = 0, indices=None) -> tuple[np.ndarray, BalanceReport]:
+    """Indices into ``controls`` (sorted, with repeats) and the report; see the module doc.
+
+    ``controls`` is (N, 2) [steering, throttle] in paper units (``ds.controls``);
+    ``strategies`` the (N,) strategy names (``ds.strategies``); ``indices`` restricts
+    balancing to a subset (the training split).
+    """
+    config = config or BalanceConfig()
+    controls, strategies, idx0 = _checked_indices(controls, strategies, indices)
+    rng, idx, steps = np.random.default_rng(seed), idx0, []
     if config.drop_straight > 0:
-        straight = categories(controls[idx], config)["straight_forward"]
-        cand = np.flatnonzero(straight)
-        drop = rng.choice(cand, size=int(round(config.drop_straight * len(cand))), replace=False)
-        idx = np.delete(idx, drop)
+        idx = drop_straight(idx, controls, config, rng)
         steps.append((f"drop {config.drop_straight:.0%} straight", len(idx)))
     if config.turn_copies > 1:
-        turn = categories(controls[idx], config)["turn"]
-        idx = np.concatenate([idx] + [idx[turn]] * (config.turn_copies - 1))
+        idx = copy_turns(idx, controls, config)
         steps.append((f"turns x{config.turn_copies}", len(idx)))
     if config.hist_bins:
-        s = controls[idx, 0] / STEERING_MAX
-        b = np.clip(np.digitize(s, np.linspace(-1, 1, config.hist_bins + 1)[1:-1]), 0, config.hist_bins - 1)
-        cap = int(np.ceil(len(idx) / max(len(np.unique(b)), 1)))
-        idx = np.concatenate([_resample(idx[b == k], min(cap, int((b == k).sum())), rng) for k in np.unique(b)])
+        idx, cap = cap_bins(idx, controls, config, rng)
         steps.append((f"cap {config.hist_bins} bins at {cap}", len(idx)))
     if config.target_mix:
-        mix = {k: float(v) for k, v in config.target_mix.items() if v > 0}
-        named = np.isin(strategies[idx], list(mix))
-        total = int(named.sum())
-        missing = [k for k in mix if not (strategies[idx] == k).any()]
-        if missing:
-            raise BalanceError(f"target_mix asks for {missing} but the data holds no such frames "
-                               f"(it has {sorted(set(strategies[idx].tolist()))}); record them or change target_mix")
-        w = sum(mix.values())
-        parts = [idx[~named]]
-        for k, v in mix.items():
-            parts.append(_resample(idx[strategies[idx] == k], int(round(total * v / w)), rng))
-        idx = np.concatenate(parts)
-        steps.append(("mix " + "/".join(f"{v:g}" for v in mix.values()), len(idx)))
-
+        idx = match_mix(idx, strategies, config, rng)
+        steps.append(("mix " + "/".join(f"{v:g}" for v in config.target_mix.values() if v > 0), len(idx)))
     if len(idx) == 0:
         raise BalanceError(f"no frames left after balancing with {config}; lower drop_straight or check the data")
     idx = np.sort(idx)
-    report = BalanceReport(before, _counts(controls[idx], strategies[idx], config), steps,
+    report = BalanceReport(_counts(controls[idx0], strategies[idx0], config),
+                           _counts(controls[idx], strategies[idx], config), steps,
                            controls[idx0, 0] / STEERING_MAX, controls[idx, 0] / STEERING_MAX,
                            controls[idx0, 1] / THROTTLE_MAX, controls[idx, 1] / THROTTLE_MAX, config)
     return idx, report
@@ -224,5 +243,3 @@ def dataset_balance_report(ds, config: BalanceConfig | None = None, seed: int = 
                 if q[2] <= config.turn_threshold else ""))
     return head + "\n" + report.text() + "\n" + scale
 
-
-balance_report_text = dataset_balance_report

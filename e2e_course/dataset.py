@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import CourseError
+
 SCHEMA_VERSION = 1
 MANIFEST = "manifest.json"
 SHARD_DIR = "shards"
-STRATEGIES = ("lane_center", "recovery", "braking", "human", "model")
-DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}
+# New names go at the end: a frame's strategy is stored as its index in this tuple.
+STRATEGIES = ("lane_center", "recovery", "braking", "human", "model", "side_camera", "dagger", "takeover")
 
 # Per-frame metadata, one structured row per frame (no object fields, so no pickle).
 META_DTYPE = np.dtype([
@@ -36,7 +38,7 @@ META_DTYPE = np.dtype([
 ])
 
 
-class DatasetError(ValueError):
+class DatasetError(CourseError, ValueError):
     """A dataset folder, manifest or shard that is not what the course expects."""
 
 
@@ -161,3 +163,39 @@ class DrivingDataset:
 def open_dataset(root: str | os.PathLike, mmap: bool = True) -> DrivingDataset:
     """Open and validate a dataset folder; raises :class:`DatasetError` naming the bad file."""
     return DrivingDataset(root, mmap=mmap)
+
+
+def dataset_view(manifest: dict) -> str:
+    """The camera view a dataset was recorded with (``"screen"`` for a GTA V screen grab)."""
+    if manifest.get("backend") == "gta":
+        return "screen"
+    return manifest.get("settings", {}).get("view", "heading")     # datasets before views were stored
+
+
+def text_histogram(values, bins, width: int = 40, fmt: str = "{:7.1f}") -> str:
+    """A histogram as text lines: ``[lo, hi) count ####``."""
+    counts, edges = np.histogram(values, bins=bins)
+    top = max(int(counts.max()), 1) if len(counts) else 1
+    lines = []
+    for c, lo, hi in zip(counts, edges[:-1], edges[1:]):
+        lines.append(f"  [{fmt.format(lo)}, {fmt.format(hi)}) {int(c):7d} {'#' * int(round(width * c / top))}")
+    return "\n".join(lines)
+
+
+def dataset_info(root) -> str:
+    """The text ``e2e-course dataset-info`` prints: counts, strategy mix, label histograms, balance."""
+    from .balance import dataset_balance_report
+    ds = open_dataset(root)
+    m, n = ds.manifest, len(ds)
+    lines = [f"dataset {ds.root}", f"  backend {m['backend']}, view {dataset_view(m)}, frame "
+             f"{tuple(m['frame_shape'])} uint8, {n} frames in {len(m['episodes'])} episodes, {len(m['shards'])} shards",
+             f"  collisions {m['collisions']}, unintended lane departures {m['unintended_lane_departures']}",
+             "strategy mix:"]
+    names, counts = np.unique(ds.strategies, return_counts=True) if n else ([], [])
+    for name, c in zip(names, counts):
+        lines.append(f"  {name:12s} {c:7d}  {100 * c / n:5.1f} %")
+    if n:
+        lines += ["steering (-100..100):", text_histogram(ds.controls[:, 0], np.linspace(-100, 100, 21)),
+                  "throttle (-60..60):", text_histogram(ds.controls[:, 1], np.linspace(-60, 60, 13)),
+                  "balance:", dataset_balance_report(ds)]
+    return "\n".join(lines)

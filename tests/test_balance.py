@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from e2e_course.balance import NO_BALANCE, BalanceConfig, BalanceError, balance, text_histogram
+from e2e_course.balance import (
+    NO_BALANCE,
+    BalanceConfig,
+    BalanceError,
+    balance,
+    side_by_side_histogram,
+)
 
 
 def constructed():
@@ -72,7 +78,7 @@ def test_report_text():
     _, report = balance(c, st)
     text = report.text()
     assert "before" in text and "strategy recovery" in text and "[-0.05,+0.05)" in text
-    assert text_histogram({"x": np.zeros(5)}).count("\n") == 21
+    assert side_by_side_histogram({"x": np.zeros(5)}).count("\n") == 21
 
 
 def test_errors():

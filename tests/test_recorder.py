@@ -2,18 +2,17 @@ import json
 
 import numpy as np
 import pytest
+from fakes import DriftBackend
 
-from e2e_course.dataset import DatasetError, STRATEGIES, open_dataset
-from e2e_course.drivers import ConstantDriver, DriverOutput
 from e2e_course.controls import Controls
+from e2e_course.dataset import STRATEGIES, DatasetError, open_dataset
+from e2e_course.drivers import ConstantDriver, DriverOutput
 from e2e_course.loop import run_episode
 from e2e_course.recorder import DatasetRecorder
 
-from fakes import LineBackend
-
 
 def record(out, steps, episode=0, seed=0, **kw):
-    b = LineBackend()
+    b = DriftBackend()
     rec = DatasetRecorder(out, b.frame_shape, b.name, b.fps, **kw)
     run_episode(b, ConstantDriver(5, 20), [rec], seed=seed, episode=episode, max_steps=steps)
     rec.close()
@@ -39,7 +38,7 @@ def test_label_differs_from_executed_when_the_driver_says_so(tmp_path):
     class Drifter(ConstantDriver):
         def act(self, obs):
             return DriverOutput(Controls(8, 10), strategy="recovery", label=Controls(-12, 10))
-    b = LineBackend()
+    b = DriftBackend()
     rec = DatasetRecorder(tmp_path / "d", b.frame_shape, b.name, b.fps)
     run_episode(b, Drifter(), [rec], max_steps=5)
     ds = open_dataset(tmp_path / "d")
@@ -49,7 +48,7 @@ def test_label_differs_from_executed_when_the_driver_says_so(tmp_path):
 
 def test_crash_loses_at_most_one_flush_and_resume_appends(tmp_path):
     out = tmp_path / "ds"
-    b = LineBackend()
+    b = DriftBackend()
     rec = DatasetRecorder(out, b.frame_shape, b.name, b.fps, flush_seconds=1.0)   # flush every 10 frames
 
     class Crash(ConstantDriver):

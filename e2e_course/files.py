@@ -1,0 +1,63 @@
+"""Writing files so that a crash never leaves half a file behind (used by every stage).
+
+Everything the course writes (dataset shards, manifests, checkpoints, histories, reports,
+feature caches) goes to a temp file beside the target, is fsynced, then renamed over it:
+readers see the old file or the new one, never a torn one. Taught in notebook 01.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def fsync_dir(path: Path) -> None:
+    """Make the renames inside ``path`` durable (a no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path, writer, sync_dir: bool = True) -> None:
+    """Write via ``writer(fileobj)`` to a temp file beside ``path``, fsync, then rename
+    (``sync_dir=False`` leaves the folder's fsync to the caller, once for several files)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            writer(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    if sync_dir:
+        fsync_dir(path.parent)
+
+
+def atomic_save_npy(path, array: np.ndarray, sync_dir: bool = True) -> None:
+    """``np.save`` (never pickled) through :func:`atomic_write_bytes`."""
+    atomic_write_bytes(path, lambda f: np.save(f, array, allow_pickle=False), sync_dir)
+
+
+def atomic_write_json(path, obj) -> None:
+    atomic_write_bytes(path, lambda f: f.write(json.dumps(obj, indent=1).encode()))
+
+
+def atomic_write_text(path, text: str) -> None:
+    atomic_write_bytes(path, lambda f: f.write(text.encode()))
