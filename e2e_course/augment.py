@@ -4,7 +4,8 @@
 ``controls`` is a :class:`~e2e_course.controls.Controls` or a (2,) array ``[steering,
 throttle]`` in paper units; the same type comes back. ``axis`` is the image axis that runs
 across the car (its left/right): 0 (rows) for the course's top-down highway frames, whose
-road ahead points right; 1 (columns) for a forward camera such as the GTA V screen grab.
+road ahead points right; 1 (columns) for a forward camera (the dashcam, the GTA V screen grab).
+:func:`lateral_axis` picks it from a dataset's view.
 """
 from __future__ import annotations
 
@@ -18,9 +19,10 @@ from .controls import STEERING_MAX, THROTTLE_MAX, Controls
 HIGHWAY_AXIS, CAMERA_AXIS = 0, 1
 
 
-def lateral_axis(backend: str) -> int:
-    """The image axis across the car for a backend's frames (0 for highway, 1 otherwise)."""
-    return HIGHWAY_AXIS if str(backend).lower().startswith("highway") else CAMERA_AXIS
+def lateral_axis(view: str) -> int:
+    """The image axis across the car in a view's frames: 0 for the top-down views (``heading``,
+    ``world``), 1 for a forward camera (``dashcam``, a GTA V ``screen``)."""
+    return HIGHWAY_AXIS if view in ("heading", "world") else CAMERA_AXIS
 
 
 def _split(controls):
@@ -105,8 +107,8 @@ class Augmenter:
             raise ValueError(f"Augmenter.axis must be 0 (rows) or 1 (columns), got {self.axis}")
 
     @classmethod
-    def for_backend(cls, backend: str, **kw) -> "Augmenter":
-        return cls(axis=lateral_axis(backend), **kw)
+    def for_view(cls, view: str, **kw) -> "Augmenter":
+        return cls(axis=lateral_axis(view), **kw)
 
     def __call__(self, frame: np.ndarray, controls, rng: np.random.Generator):
         if rng.random() < self.p_flip:

@@ -15,9 +15,10 @@ from pathlib import Path
 
 import torch
 
-from . import __version__
+from ._version import __version__
+from .errors import CourseError
+from .files import atomic_write_bytes
 from .models import MODEL_KINDS, ModelError, build_model, model_kind
-from .recorder import atomic_write_bytes
 
 FORMAT = "e2e_course.checkpoint"
 FORMAT_VERSION = 1
@@ -27,7 +28,7 @@ REQUIRED = ("model_kind", "model_config", "preprocess", "label_scale", "dataset_
 _VOLATILE = ("updated", "created", "package_version")
 
 
-class CheckpointError(ValueError):
+class CheckpointError(CourseError, ValueError):
     """A checkpoint that is corrupt, incomplete or does not fit what it is used for."""
 
 

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 from tqdm.auto import tqdm
 
 from .backends import make_backend
-from .dataset import open_dataset
+from .dataset import DatasetError
 from .drivers.expert import ExpertDriver, parse_mix
 from .loop import Observer, run_episode
-from .presets import get_preset
+from .presets import DEFAULT_VIEW, get_preset
 from .recorder import DatasetRecorder
 
 
@@ -41,7 +41,7 @@ class CollectResult:
 
 
 def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str | None = None,
-            label_mode: str = "corrective", view: str = "heading", scenario: dict | None = None,
+            label_mode: str = "corrective", view: str = DEFAULT_VIEW, scenario: dict | None = None,
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
             backend=None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
@@ -52,7 +52,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
     if frames <= 0:
-        raise ValueError(f"frames must be positive, got {frames}")
+        raise DatasetError(f"--frames must be a positive number of frames, got {frames}")
     mix = parse_mix(mix)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
     backend = backend or make_backend("highway", scenario=scenario, view=view)
@@ -67,7 +67,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
         if k in driver.frames:
             driver.frames[k] = n
     bar = ProgressBar(frames, initial=min(before, frames), disable=not progress)
-    lanes = scenario.get("lanes_count", getattr(backend.u, "config", {}).get("lanes_count", 4))
+    lanes = getattr(backend, "lanes_count", 1)
     episode = recorder.next_episode
     try:
         while recorder.frames_recorded < frames:
@@ -84,36 +84,3 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     m = recorder.manifest
     return CollectResult(str(out), m["counts"]["frames"], m["counts"]["frames"] - before, len(m["episodes"]),
                          m["collisions"], m["unintended_lane_departures"], dict(m["counts"]["per_strategy"]))
-
-
-def text_histogram(values, bins, width: int = 40, fmt: str = "{:7.1f}") -> str:
-    """A histogram as text lines: ``[lo, hi) count ####``."""
-    import numpy as np
-    counts, edges = np.histogram(values, bins=bins)
-    top = max(int(counts.max()), 1) if len(counts) else 1
-    lines = []
-    for c, lo, hi in zip(counts, edges[:-1], edges[1:]):
-        lines.append(f"  [{fmt.format(lo)}, {fmt.format(hi)}) {int(c):7d} {'#' * int(round(width * c / top))}")
-    return "\n".join(lines)
-
-
-def dataset_info(root) -> str:
-    """The text ``e2e-course dataset-info`` prints: counts, strategy mix, label histograms."""
-    import numpy as np
-    ds = open_dataset(root)
-    m = ds.manifest
-    n = len(ds)
-    lines = [f"dataset {ds.root}", f"  backend {m['backend']}, frame {tuple(m['frame_shape'])} uint8, "
-             f"{n} frames in {len(m['episodes'])} episodes, {len(m['shards'])} shards",
-             f"  collisions {m['collisions']}, unintended lane departures {m['unintended_lane_departures']}",
-             "strategy mix:"]
-    names, counts = np.unique(ds.strategies, return_counts=True) if n else ([], [])
-    for name, c in zip(names, counts):
-        lines.append(f"  {name:12s} {c:7d}  {100 * c / n:5.1f} %")
-    if n:
-        lines += ["steering (-100..100):", text_histogram(ds.controls[:, 0], np.linspace(-100, 100, 21)),
-                  "throttle (-60..60):", text_histogram(ds.controls[:, 1], np.linspace(-60, 60, 13))]
-    if n:
-        from .balance import dataset_balance_report
-        lines += ["balance:", dataset_balance_report(ds)]
-    return "\n".join(lines)

@@ -9,11 +9,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .errors import CourseError
+
 STEERING_MAX = 100.0
 THROTTLE_MAX = 60.0
 
 
-class ControlsError(ValueError):
+class ControlsError(CourseError, ValueError):
     """Controls that are NaN or outside the paper's ranges."""
 
 

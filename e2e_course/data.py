@@ -18,12 +18,13 @@ from torch.utils.data import DataLoader, Dataset, get_worker_info
 
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .dataset import DrivingDataset, open_dataset
+from .errors import CourseError
 from .preprocess import PreprocessConfig, config_for_dataset, preprocess
 
 PAPER_RATIO = (70_000, 15_000)
 
 
-class DataError(ValueError):
+class DataError(CourseError, ValueError):
     """Data that cannot be trained on: empty splits, bad frames or labels, bad indices."""
 
 

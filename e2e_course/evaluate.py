@@ -16,15 +16,11 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .loop import EpisodeSummary, Observer, run_episode
+from .presets import EVAL_SEED_BASE, INTERVENTION_COST_S
+from .scenario import ScenarioError, check_scenario
 
-EVAL_SEED_BASE = 10_000          # collection uses seeds from 0 upwards; evaluation never does
-INTERVENTION_COST_S = 6.0
 METRIC_KEYS = ("episodes", "mean_time_to_failure_s", "median_time_to_failure_s", "autonomy_percent",
                "collisions", "lane_departures", "mean_abs_lateral_offset_m", "fps", "model_latency_ms_p50")
-
-
-class ScenarioConfigError(ValueError):
-    pass
 
 
 class TraceObserver(Observer):
@@ -160,43 +156,26 @@ def evaluate(driver, backend, episodes: int = 10, seed: int = EVAL_SEED_BASE, du
     return result
 
 
-def load_scenario_config(text_or_path) -> dict:
-    """``--scenario-config``: a JSON object (inline or a file) of scenario overrides, checked
-    against the course env's configuration keys and types."""
+def load_scenario_config(text_or_path, option: str = "--scenario-config") -> dict:
+    """``--scenario-config``: a JSON object (inline or a file) of scenario settings, each checked
+    by :func:`~e2e_course.scenario.check_scenario`; errors name the option and the key."""
     from pathlib import Path
-    from .scenario import CourseHighwayEnv
     if text_or_path is None:
         return {}
     if isinstance(text_or_path, dict):
-        cfg, where = dict(text_or_path), "scenario config"
-    else:
-        text = str(text_or_path)
-        where = text if len(text) < 80 else "scenario config"
-        if not text.lstrip().startswith("{"):
-            path = Path(text)
-            if not path.is_file():
-                raise ScenarioConfigError(f"{text}: no such file (expected a JSON file or an inline JSON object)")
-            text = path.read_text()
-        try:
-            cfg = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ScenarioConfigError(f"{where}: not valid JSON ({exc})") from None
-    if not isinstance(cfg, dict):
-        raise ScenarioConfigError(f"{where}: expected a JSON object of scenario settings")
-    defaults = CourseHighwayEnv.default_config()
-    for key, value in cfg.items():
-        if key not in defaults:
-            near = sorted(k for k in defaults if k.split("_")[0] in key)[:5]
-            raise ScenarioConfigError(f"{where}: unknown setting {key!r}" + (f" (did you mean {near})" if near else ""))
-        ref = defaults[key]
-        if isinstance(ref, bool) and not isinstance(value, bool):
-            raise ScenarioConfigError(f"{where}: {key} must be true or false, got {value!r}")
-        if isinstance(ref, (int, float)) and not isinstance(ref, bool) and \
-                (isinstance(value, bool) or not isinstance(value, (int, float))):
-            raise ScenarioConfigError(f"{where}: {key} must be a number, got {value!r}")
-        if key in ("lanes_count", "vehicles_count", "course_cycles") and (int(value) != value or value < (1 if key != "vehicles_count" else 0)):
-            raise ScenarioConfigError(f"{where}: {key} must be a whole number >= {1 if key != 'vehicles_count' else 0}, got {value!r}")
-    return cfg
+        return check_scenario(text_or_path, where=option)
+    text = str(text_or_path)
+    where = option
+    if not text.lstrip().startswith("{"):
+        path = Path(text)
+        if not path.is_file():
+            raise ScenarioError(f"{option}: {text}: no such file (expected a JSON file or an inline JSON object)")
+        text, where = path.read_text(), f"{option} {path}"
+    try:
+        cfg = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid JSON ({exc})") from None
+    return check_scenario(cfg, where=where)
 
 
 def propose_mix(metrics: dict, mix: dict, step: float = 10.0) -> tuple[dict, str]:

@@ -20,8 +20,10 @@ import torch
 
 from .augment import darken, flip, lateral_axis
 from .checkpoint import dataset_hash
+from .dataset import dataset_view
+from .errors import CourseError
+from .files import atomic_save_npy, atomic_write_json
 from .models import vgg_feature_shape
-from .recorder import atomic_save_npy, atomic_write_json
 
 FORMAT_VERSION = 1
 VARIANTS = ("original", "flip", "dark", "flip_dark")
@@ -30,7 +32,7 @@ CACHE_ENV = "E2E_COURSE_CACHE"
 STORE_DTYPE = np.float16   # halves the disk: 12 KB per frame and variant at 66x200
 
 
-class FeatureCacheError(ValueError):
+class FeatureCacheError(CourseError, ValueError):
     """An unknown variant or an unusable cache folder."""
 
 
@@ -112,6 +114,7 @@ def compute_features(frames_fn, indices, features, config, variant: str, axis: i
                      batch_size: int = 32, device="cpu", progress: bool = True) -> np.ndarray:
     """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``."""
     from tqdm import tqdm
+
     from .preprocess import preprocess_batch
     indices = np.asarray(indices, np.int64)
     c, h, w = vgg_feature_shape(config.output_shape)
@@ -144,7 +147,7 @@ def cached_features(ds, features, config, weights_identity: str, variants=("orig
         cache_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise FeatureCacheError(f"{cache_dir}: feature cache folder cannot be created ({exc.strerror or exc})") from None
-    axis = lateral_axis(ds.manifest.get("backend", "highway"))
+    axis = lateral_axis(dataset_view(ds.manifest))
     mhash, pre = dataset_hash(ds.manifest), config.to_dict()
     subset = None if augment_indices is None else np.unique(np.asarray(augment_indices, np.int64))
     if subset is not None and len(subset) and (subset[0] < 0 or subset[-1] >= len(ds)):

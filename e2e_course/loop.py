@@ -28,7 +28,7 @@ class EpisodeSummary:
     driver_failures: int = 0           # e.g. a model that output NaN (it braked and stopped)
     interventions: int = 0             # a person took over (GTA V, where nothing else is known)
     failure_times: list = field(default_factory=list)   # simulated s of each failure
-    ended_by: str = "duration"         # duration | failure | backend | driver
+    ended_by: str = "duration"         # duration | failure | backend | driver | driver_failure | observer
     wall_seconds: float = 0.0
     driver_ms: list = field(default_factory=list)       # per-step decision latency
 

@@ -8,12 +8,14 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .errors import CourseError
+
 MODEL_KINDS = ("pilotnet", "vgg19")
 INPUT_SHAPE = (3, 66, 200)
 ACTIVATIONS = {"relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
 
 
-class ModelError(ValueError):
+class ModelError(CourseError, ValueError):
     """An unknown model kind or a bad model setting."""
 
 

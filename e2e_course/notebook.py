@@ -32,7 +32,8 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
     preset = get_preset()
     if not quiet:
         import torch
-        from . import __version__
+
+        from ._version import __version__
         device = "cuda (" + torch.cuda.get_device_name(0) + ")" if torch.cuda.is_available() else "cpu"
         print(f"e2e_course {__version__} | python {platform.python_version()} | torch {torch.__version__} "
               f"| device {device}")

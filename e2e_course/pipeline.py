@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .presets import get_preset
-from .recorder import atomic_write_json
+from .files import atomic_write_json
+from .presets import EVAL_SEED_BASE, STEERING_GAIN, THROTTLE_CAP, get_preset
 
 MODELS = ("pilotnet", "vgg19")
 
@@ -39,14 +39,15 @@ def _vgg_weights(weights, allow_random_init: bool) -> tuple[bool, str | None]:
 
 
 def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, allow_random_init: bool = False,
-                 gain: float = 1.5, throttle_cap: float = 0.6, progress: bool = True, log=print) -> dict:
+                 gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, progress: bool = True,
+                 log=print) -> dict:
     """Run (or resume) every stage; returns the combined metrics and writes ``out/report.md``."""
     from .backends import make_backend
     from .collect import collect
     from .drivers import ConstantDriver
     from .drivers.expert import ExpertDriver
     from .drivers.model import ModelDriver
-    from .evaluate import EVAL_SEED_BASE, evaluate, finite_json
+    from .evaluate import evaluate, finite_json
     from .report import write_report
     from .train import load_history, train
     p = get_preset(preset)

@@ -18,13 +18,13 @@ The steps, in order, for an RGB uint8 frame (H, W, 3):
 """
 from __future__ import annotations
 
-import sys
-import types
 from dataclasses import asdict, dataclass, fields
 
 import cv2
 import numpy as np
 import torch
+
+from .errors import CourseError
 
 COLOURS = ("yuv", "rgb", "rgb_imagenet")
 IMAGENET_MEAN = (0.485 * 255, 0.456 * 255, 0.406 * 255)
@@ -33,7 +33,7 @@ HIGHWAY_KEEP_BEHIND = 32     # highway frames: columns left of this show ~11 m b
 GTA_SKY_FRACTION = 0.4       # screen grab: the top 40% is sky and trees
 
 
-class PreprocessError(ValueError):
+class PreprocessError(CourseError, ValueError):
     """A pre-processing setting or an input frame that cannot work."""
 
 
@@ -181,14 +181,3 @@ def to_display(x: torch.Tensor | np.ndarray, config: PreprocessConfig) -> np.nda
     (YUV stays YUV); for plotting what the network sees."""
     x = np.asarray(x, dtype=np.float32)
     return (x.transpose(1, 2, 0) * np.asarray(config.std, np.float32) + np.asarray(config.mean, np.float32))
-
-
-class _CallableModule(types.ModuleType):
-    """Importing this submodule rebinds ``e2e_course.preprocess`` to the module; making the
-    module callable keeps ``e2e_course.preprocess(frame, config)`` working either way."""
-
-    def __call__(self, frame, config=None):
-        return preprocess(frame, config)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -1,16 +1,30 @@
-"""Run sizes in one place (notebook 00 explains them).
+"""Every default of a run, in one place (notebook 00 explains them).
 
-``quick`` is for CI and a first look (seconds to a few minutes), ``laptop`` is the learner
-default (minutes on a CPU), ``paper`` is the paper's scale (70,000 / 15,000 frames, 20 epochs,
-batch 128; hours on a CPU, a GPU recommended). Pick one with ``--preset`` or with the
-``E2E_COURSE_PRESET`` environment variable.
+The paper's constants (the inference rule and the collection mix) are module constants;
+the run sizes are three presets: ``quick`` for CI and a first look (seconds to minutes),
+``laptop`` the learner default (tens of minutes on a CPU), ``paper`` the paper's scale
+(70,000 / 15,000 frames, 20 epochs, batch 128; a GPU recommended). Pick a preset with
+``--preset`` or the ``E2E_COURSE_PRESET`` environment variable. Changing the paper's gain
+is a one-line change here; every command, the pipeline and ``bench/`` read it.
 """
 from __future__ import annotations
 
 import os
 from dataclasses import asdict, dataclass, replace
 
+from .errors import CourseError
+
+# -- the paper's constants -------------------------------------------------------------------
+STEERING_GAIN = 1.5            # the model's steering is multiplied by this when it drives
+THROTTLE_CAP = 0.6             # ... and its throttle capped at this fraction of full (36 of 60)
+DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}   # percent of frames
+INTERVENTION_COST_S = 6.0      # NVIDIA's autonomy metric: each intervention costs 6 s
+EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation never does
+CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
+DEFAULT_VIEW = "heading"       # the camera of new datasets (see e2e_course.views)
+
 ENV_VAR = "E2E_COURSE_PRESET"
+DEFAULT_PRESET = "laptop"
 
 
 @dataclass(frozen=True)
@@ -23,8 +37,8 @@ class Preset:
     epochs: int                # paper: 20
     batch_size: int            # paper: 128
     patience: int              # early stopping
-    eval_episodes: int
-    eval_seconds: float
+    eval_episodes: int         # held-out episodes per driver (and per benchmark level)
+    eval_seconds: float        # simulated seconds per evaluation episode
     vehicles_count: int        # traffic around the ego
 
     def to_dict(self) -> dict:
@@ -42,23 +56,22 @@ PRESETS: dict[str, Preset] = {
                     val_frames=15_000, epochs=20, batch_size=128, patience=4, eval_episodes=10,
                     eval_seconds=300, vehicles_count=20),
 }
-DEFAULT_PRESET = "laptop"
 
 
-class PresetError(ValueError):
+class PresetError(CourseError, ValueError):
     pass
 
 
 def get_preset(name: "str | Preset | None" = None, **overrides) -> Preset:
     """The preset called ``name`` (or ``name`` itself if it is a Preset, e.g. a shrunk copy);
-    else ``$E2E_COURSE_PRESET``; else ``laptop``."""
+    else ``$E2E_COURSE_PRESET``; else ``laptop``. ``overrides`` that are not None replace fields."""
     if isinstance(name, Preset):
-        overrides = {k: v for k, v in overrides.items() if v is not None}
-        return replace(name, **overrides) if overrides else name
-    name = name or os.environ.get(ENV_VAR) or DEFAULT_PRESET
-    if name not in PRESETS:
-        raise PresetError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}"
-                          + (f" (from ${ENV_VAR})" if name == os.environ.get(ENV_VAR) else ""))
-    preset = PRESETS[name]
+        preset = name
+    else:
+        name = name or os.environ.get(ENV_VAR) or DEFAULT_PRESET
+        if name not in PRESETS:
+            raise PresetError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}"
+                              + (f" (from ${ENV_VAR})" if name == os.environ.get(ENV_VAR) else ""))
+        preset = PRESETS[name]
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return replace(preset, **overrides) if overrides else preset

@@ -6,8 +6,8 @@ driver differs. Works with ``GTABackend`` (manifest ``backend: "gta"``) and with
 """
 from __future__ import annotations
 
-from ..loop import run_episode
-from ..recorder import DatasetRecorder
+from .loop import run_episode
+from .recorder import DatasetRecorder
 
 
 def record_human(backend, out, driver=None, episodes: int = 1, duration: float | None = None,
@@ -19,7 +19,7 @@ def record_human(backend, out, driver=None, episodes: int = 1, duration: float |
     the pad ends the recording. Returns the episode summaries.
     """
     if driver is None:
-        from ..drivers.gamepad import GamepadDriver
+        from .drivers.gamepad import GamepadDriver
         driver = GamepadDriver()
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps,
                                extra={"label_mode": "human pad", "driver": getattr(driver, "name", "human"),

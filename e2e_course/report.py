@@ -10,6 +10,7 @@ DRIVER_COLOURS = {"pilotnet": "tab:blue", "vgg19": "tab:orange", "expert": "tab:
 
 def _plt():
     import matplotlib
+
     from .notebook import _in_notebook
     if matplotlib.get_backend().lower() != "agg" and not _in_notebook():
         matplotlib.use("Agg")        # a command-line run writes PNGs and never needs a screen
@@ -95,7 +96,7 @@ def metrics_table(metrics: dict) -> str:
 
 def write_report(out: Path, info: dict, histories: dict, metrics: dict, traces: dict, notes: list[str]) -> Path:
     """``out/report.md`` with figures as PNG beside it."""
-    from .recorder import atomic_write_bytes
+    from .files import atomic_write_bytes
     plt = _plt()
     out = Path(out)
     figs = {}

@@ -56,7 +56,7 @@ class VideoObserver(Observer):
 
 def save_video(frames, path, fps: float = 15.0) -> Path:
     """Write RGB frames to ``path`` (.gif or .mp4), atomically."""
-    from .recorder import atomic_write_bytes
+    from .files import atomic_write_bytes
     path = Path(path)
     if not frames:
         raise ValueError("no frames to write")

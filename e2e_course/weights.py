@@ -20,16 +20,17 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from .recorder import atomic_write_bytes
+from .errors import CourseError
+from .files import atomic_write_bytes
 
 WEIGHTS_NAME = "VGG19_Weights.IMAGENET1K_V1"
 
 
-class WeightsMissing(RuntimeError):
+class WeightsMissing(CourseError, RuntimeError):
     """No ImageNet weights available (offline, nothing cached, no ``--weights`` given)."""
 
 
-class WeightsError(ValueError):
+class WeightsError(CourseError, ValueError):
     """A weights file that cannot be read or does not fit VGG-19's conv layers."""
 
 

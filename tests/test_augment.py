@@ -59,7 +59,8 @@ def test_augmenter_is_seeded_and_label_consistent():
     assert seen == {True, False}
     with pytest.raises(ValueError, match="p_flip"):
         Augmenter(p_flip=2)
-    assert Augmenter.for_backend("gta").axis == 1 and lateral_axis("highway") == 0
+    assert Augmenter.for_view("screen").axis == 1 and Augmenter.for_view("dashcam").axis == 1
+    assert lateral_axis("heading") == 0 and lateral_axis("world") == 0
 
 
 def test_bad_controls_shape():

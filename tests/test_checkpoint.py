@@ -1,8 +1,15 @@
 import pytest
 import torch
 
-from e2e_course.checkpoint import (REQUIRED, CheckpointError, dataset_hash, load_checkpoint, load_model,
-                                   make_meta, save_checkpoint)
+from e2e_course.checkpoint import (
+    REQUIRED,
+    CheckpointError,
+    dataset_hash,
+    load_checkpoint,
+    load_model,
+    make_meta,
+    save_checkpoint,
+)
 from e2e_course.models import build_model
 from e2e_course.preprocess import PreprocessConfig
 

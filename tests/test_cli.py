@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from e2e_course.cli import main
 from e2e_course.dataset import open_dataset
@@ -21,14 +22,20 @@ def test_collect_then_resume_then_info(tmp_path, capsys):
     assert "70 frames in 2 episodes" in text and "steering" in text and "throttle" in text
 
 
-def test_user_errors_exit_2_and_write_nothing(tmp_path, capsys):
+def test_user_errors_exit_2_and_write_nothing(tmp_path, capsys, monkeypatch):
     out = tmp_path / "new"
-    cases = [(["--preset", "huge"], "unknown preset"), (["--mix", "50,50,50"], "sum"),
-             (["--backend", "carla"], "unknown backend")]
+    cases = [(["--mix", "50,50,50"], "sum"), (["--frames", "0"], "--frames must be a positive"),
+             (["--scenario-config", '{"lanes_count": 9}'], "--scenario-config: lanes_count must be")]
     for extra, msg in cases:
         assert main(["collect", "--frames", "5", "--out", str(out), "--no-progress", *extra]) == 2
         assert msg in capsys.readouterr().err
         assert not out.exists()
+    with pytest.raises(SystemExit) as exit_:          # argparse's own check of --preset's choices
+        main(["collect", "--out", str(out), "--preset", "huge"])
+    assert exit_.value.code == 2 and "invalid choice: 'huge'" in capsys.readouterr().err
+    monkeypatch.setenv("E2E_COURSE_PRESET", "huge")
+    assert main(["collect", "--out", str(out), "--no-progress"]) == 2
+    assert "unknown preset 'huge'" in capsys.readouterr().err and not out.exists()
     assert main(["dataset-info", str(tmp_path)]) == 2
     assert "not a dataset" in capsys.readouterr().err
 

@@ -4,61 +4,35 @@ import pickle
 import numpy as np
 import pytest
 import torch
+from fakes import record_wavy
 
-import e2e_course
 from e2e_course.augment import Augmenter
-from e2e_course.backends.base import DrivingStatus, Observation
-from e2e_course.balance import BalanceConfig, BalanceError, balance_dataset, dataset_balance_report
-from e2e_course.controls import Controls
-from e2e_course.data import DataError, FrameDataset, make_loader, split_by_episode, split_by_frame
+from e2e_course.balance import (
+    BalanceConfig,
+    BalanceError,
+    balance_dataset,
+    dataset_balance_report,
+)
+from e2e_course.data import (
+    DataError,
+    FrameDataset,
+    make_loader,
+    split_by_episode,
+    split_by_frame,
+)
 from e2e_course.dataset import open_dataset
-from e2e_course.drivers.base import Driver, DriverOutput
-from e2e_course.loop import run_episode
-from e2e_course.preprocess import PreprocessConfig, PreprocessError, default_config
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.preprocess import (
+    PreprocessConfig,
+    PreprocessError,
+    default_config,
+    preprocess,
+)
 
 SHAPE = (66, 232, 3)
 
 
-class FakeBackend:
-    """Frames whose pixels encode (seed, step); enough to test the pipeline."""
-
-    name, frame_shape, fps = "highway", SHAPE, 15.0
-
-    def reset(self, seed=None):
-        self.seed, self.t = seed or 0, 0
-        return self._obs()
-
-    def _obs(self):
-        frame = np.full(SHAPE, (self.seed * 37 + self.t) % 256, np.uint8)
-        frame[10:20, 40:60] = (255, 0, 0)
-        return Observation(frame, DrivingStatus(time=self.t / self.fps, speed=20.0))
-
-    def step(self, controls):
-        self.t += 1
-        return self._obs()
-
-    def close(self):
-        pass
-
-
-class WavyDriver(Driver):
-    def reset(self, seed=None, backend=None):
-        self.seed, self.t = seed or 0, 0
-
-    def act(self, obs):
-        self.t += 1
-        strategy = ("lane_center", "recovery", "braking")[self.seed % 3]
-        throttle = -30.0 if strategy == "braking" else 20.0
-        return DriverOutput(Controls(80 * np.sin(self.t / 4), throttle), strategy=strategy)
-
-
 def make_dataset(root, episodes=6, steps=20):
-    rec = DatasetRecorder(root, SHAPE, "highway", fps=15.0)
-    for ep in range(episodes):
-        run_episode(FakeBackend(), WavyDriver(), [rec], seed=ep, episode=ep, max_steps=steps)
-    rec.close()
-    return open_dataset(root)
+    return open_dataset(record_wavy(root, episodes, steps))
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +74,7 @@ def test_training_path_equals_driving_path(ds):
     for i in (0, 7, len(ds) - 1):
         x, y = fd[i]
         assert x.shape == (3, 66, 200) and x.dtype == torch.float32
-        assert torch.equal(x, e2e_course.preprocess(ds.frame(i), config))
+        assert torch.equal(x, preprocess(ds.frame(i), config))
         s, t = ds.controls[i]
         assert torch.allclose(y, torch.tensor([s / 100, t / 60]))
 
@@ -111,7 +85,7 @@ def test_augmented_items_keep_label_consistency(ds):
     s, t = ds.controls[3]
     assert torch.allclose(y, torch.tensor([-s / 100, t / 60]))
     flipped = np.ascontiguousarray(ds.frame(3)[::-1])
-    assert torch.equal(x, e2e_course.preprocess(flipped, fd.config))
+    assert torch.equal(x, preprocess(flipped, fd.config))
 
 
 def test_loader_batches_and_pickles(ds):

@@ -3,18 +3,24 @@ import json
 import numpy as np
 import pytest
 import torch
+from fakes import DriftBackend
 
 from e2e_course.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
 from e2e_course.controls import FULL_BRAKE, Controls
 from e2e_course.drivers.model import ModelDriver, ModelMismatchError
-from e2e_course.evaluate import (METRIC_KEYS, ScenarioConfigError, aggregate, autonomy_percent,
-                                 episode_metrics, load_scenario_config, propose_mix)
+from e2e_course.evaluate import (
+    METRIC_KEYS,
+    aggregate,
+    autonomy_percent,
+    episode_metrics,
+    load_scenario_config,
+    propose_mix,
+)
 from e2e_course.loop import EpisodeSummary, run_episode
 from e2e_course.models import PilotNet
 from e2e_course.preprocess import PreprocessConfig, default_config
-
-from fakes import LineBackend
+from e2e_course.scenario import ScenarioError
 
 
 def make_checkpoint(path, config=None, **extra):
@@ -77,7 +83,7 @@ def test_model_driver_predicts_from_the_checkpoint_preprocessing(tmp_path):
 def test_nan_model_brakes_and_ends_as_a_failure(tmp_path):
     d = ModelDriver(make_checkpoint(tmp_path / "m.pt", config=PreprocessConfig()))
     d.predict = lambda frame: (float("nan"), 0.0)
-    backend = LineBackend()
+    backend = DriftBackend()
     sent = []
     step = backend.step
     backend.step = lambda c: (sent.append(c), step(c))[1]
@@ -106,7 +112,7 @@ def test_scenario_config_validation(tmp_path):
                      ('{"lanes_count": 2.5}', "whole number"), ("[1, 2]", "JSON object"),
                      ('{"lanes_count": ', "not valid JSON"), ("nope.json", "no such file"),
                      ('{"vehicles_count": "many"}', "number")]:
-        with pytest.raises(ScenarioConfigError, match=msg):
+        with pytest.raises(ScenarioError, match=msg):
             load_scenario_config(bad)
 
 

@@ -1,34 +1,19 @@
 import numpy as np
 import pytest
 import torch
+from fakes import NoiseBackend, record_labelled
 from torch import nn
 
 from e2e_course.augment import flip
-from e2e_course.backends.base import DrivingStatus, Observation
 from e2e_course.dataset import open_dataset
-from e2e_course.features import (FeatureCacheError, apply_variant, cached_features, compute_features,
-                                 variant_labels)
+from e2e_course.features import (
+    FeatureCacheError,
+    apply_variant,
+    cached_features,
+    compute_features,
+    variant_labels,
+)
 from e2e_course.preprocess import config_for_dataset
-
-from fakes import record_labelled
-
-
-class NoiseBackend:
-    name, frame_shape, fps = "highway", (66, 232, 3), 10.0
-
-    def reset(self, seed=None):
-        self.rng = np.random.default_rng(seed)
-        return self._obs()
-
-    def _obs(self):
-        return Observation(self.rng.integers(0, 256, self.frame_shape, dtype=np.uint8),
-                           DrivingStatus(extra={"label": (float(self.rng.uniform(-90, 90)), 10.0)}))
-
-    def step(self, controls):
-        return self._obs()
-
-    def close(self):
-        pass
 
 
 def record(root, episodes, steps=5):

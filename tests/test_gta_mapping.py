@@ -9,12 +9,29 @@ from e2e_course.controls import FULL_BRAKE, NEUTRAL, Controls
 from e2e_course.gta import GTADependencyError
 from e2e_course.gta.capture import CaptureError, check_region, find_window_region
 from e2e_course.gta.fakes import ScriptedJoystick, pad_frame
-from e2e_course.gta.gamepad import (GamepadError, GamepadReader, PadMapping, apply_deadzone, axes_to_controls,
-                                    calibrate, trigger_fraction)
+from e2e_course.gta.gamepad import (
+    GamepadError,
+    GamepadReader,
+    PadMapping,
+    apply_deadzone,
+    axes_to_controls,
+    calibrate,
+    trigger_fraction,
+)
 from e2e_course.gta.keys import KeyPoller
-from e2e_course.gta.vpad import (VJOY_CENTRE, VJOY_MAX, VJOY_MIN, MemoryVirtualPad, VJoyVirtualPad,
-                                 XboxVirtualPad, open_virtual_pad, vjoy_axis, vjoy_pedal, vjoy_values,
-                                 xusb_values)
+from e2e_course.gta.vpad import (
+    VJOY_CENTRE,
+    VJOY_MAX,
+    VJOY_MIN,
+    MemoryVirtualPad,
+    VJoyVirtualPad,
+    XboxVirtualPad,
+    open_virtual_pad,
+    vjoy_axis,
+    vjoy_pedal,
+    vjoy_values,
+    xusb_values,
+)
 
 
 def test_deadzone_is_zero_inside_and_continuous_outside():
@@ -173,7 +190,7 @@ def test_windows_only_parts_fail_with_install_hint():
 
 def test_import_never_needs_windows_packages():
     code = ("import sys, e2e_course, e2e_course.gta, e2e_course.backends.gta, e2e_course.drivers.gamepad, "
-            "e2e_course.gta.vpad, e2e_course.gta.capture, e2e_course.commands.gamepad_test; "
+            "e2e_course.gta.vpad, e2e_course.gta.capture, e2e_course.commands.gamepad; "
             "bad = [m for m in ('vgamepad', 'dxcam', 'pyvjoy', 'pyvjoystick', 'mss', 'pygame') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -235,7 +252,8 @@ def test_find_window_region_exact_title_with_fake_user32():
 
 def test_gamepad_test_calibration_and_live_view():
     import io
-    from e2e_course.commands.gamepad_test import format_state, live, run_calibration
+
+    from e2e_course.commands.gamepad import format_state, live, run_calibration
     rest = [0.0, 0.0, -1.0, 0.0, 0.0, -1.0]
     held = {"stick": [1.0, 0.0, -1.0, 0.0, 0.0, -1.0], "rt": [0.0, 0.0, -1.0, 0.0, 0.0, 1.0],
             "lt": [0.0, 0.0, 1.0, 0.0, 0.0, -1.0]}

@@ -14,9 +14,9 @@ from e2e_course.drivers.gamepad import GamepadDriver
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping, axes_to_controls
 from e2e_course.gta.keys import KeyPoller
-from e2e_course.gta.record import record_human
 from e2e_course.gta.vpad import SAFE, MemoryVirtualPad, SafePad
 from e2e_course.loop import Observer, run_episode
+from e2e_course.record_human import record_human
 
 MAPPING = PadMapping()            # Windows layout: LT axis 4, RT axis 5; pause 7, quit 6
 PAUSE, QUIT = MAPPING.pause_button, MAPPING.quit_button

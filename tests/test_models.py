@@ -1,8 +1,16 @@
 import pytest
 import torch
 
-from e2e_course.models import (INPUT_SHAPE, ModelError, PilotNet, VGG19Transfer, build_model,
-                               count_parameters, describe, vgg_feature_shape)
+from e2e_course.models import (
+    INPUT_SHAPE,
+    ModelError,
+    PilotNet,
+    VGG19Transfer,
+    build_model,
+    count_parameters,
+    describe,
+    vgg_feature_shape,
+)
 
 PILOTNET_PARAMS = 252_236        # conv 131,348 + FC 120,882 + input BatchNorm 6
 VGG19_CONV_PARAMS = 20_024_384   # torchvision vgg19.features

@@ -3,9 +3,14 @@ import numpy as np
 import pytest
 import torch
 
-import e2e_course
-from e2e_course.preprocess import (PreprocessConfig, PreprocessError, default_config, preprocess,
-                                   preprocess_batch, to_display)
+from e2e_course.preprocess import (
+    PreprocessConfig,
+    PreprocessError,
+    default_config,
+    preprocess,
+    preprocess_batch,
+    to_display,
+)
 
 RNG = np.random.default_rng(0)
 FRAME = RNG.integers(0, 256, (66, 232, 3), dtype=np.uint8)
@@ -38,13 +43,13 @@ def test_gta_default_drops_sky_and_resizes():
     assert x.shape == (3, 66, 200) and x[0].max() == -1.0
 
 
-def test_package_level_function_and_batch_agree():
+def test_single_frame_and_batch_agree():
     c = default_config(FRAME.shape)
     frames = RNG.integers(0, 256, (5, 66, 232, 3), dtype=np.uint8)
     batch = preprocess_batch(frames, c)
     assert batch.shape == (5, 3, 66, 200)
     for i in range(5):
-        assert torch.equal(batch[i], e2e_course.preprocess(frames[i], c))
+        assert torch.equal(batch[i], preprocess(frames[i], c))
 
 
 def test_imagenet_colour():

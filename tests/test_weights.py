@@ -5,8 +5,14 @@ import torch
 
 from e2e_course import cli, weights
 from e2e_course.models import vgg19_features
-from e2e_course.weights import (RandomInitWarning, WeightsError, WeightsMissing, cache_path, fetch_weights,
-                                load_vgg19_weights)
+from e2e_course.weights import (
+    RandomInitWarning,
+    WeightsError,
+    WeightsMissing,
+    cache_path,
+    fetch_weights,
+    load_vgg19_weights,
+)
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,13 @@
 """Driving worlds. ``make_backend("highway")`` is the embedded default; ``"gta"`` needs Windows."""
 from __future__ import annotations
 
+from ..errors import CourseError
 from .base import Backend, DrivingStatus, Observation
 
 BACKENDS = ("highway", "gta")
 
 
-class BackendError(ValueError):
+class BackendError(CourseError, ValueError):
     pass
 
 

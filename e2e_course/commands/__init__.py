@@ -1,4 +1,5 @@
-"""Subcommands of ``e2e-course``: one module each, with ``register(subparsers)``.
+"""Subcommands of ``e2e-course``: one module each, listed in ``e2e_course.cli.COMMANDS``.
 
-A module may define ``USER_ERRORS`` (exception classes printed as one-line errors, exit 2).
+A module has ``add_arguments(parser)`` and ``run(args)``; it imports torch, highway-env and the
+heavier parts of the package inside ``run``, so that ``--help`` stays fast.
 """

@@ -1,13 +1,12 @@
-"""``e2e-course dataset-info DIR``: counts, strategy mix, label histograms, balance report."""
+"""``e2e-course dataset-info DIR``: counts, strategy mix, label histograms, balance report (notebook 01)."""
+from __future__ import annotations
+
+
+def add_arguments(p) -> None:
+    p.add_argument("dir", help="dataset folder")
 
 
 def run(args) -> int:
-    from ..collect import dataset_info
+    from ..dataset import dataset_info
     print(dataset_info(args.dir))
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("dataset-info", help="summarise a recorded dataset")
-    p.add_argument("dir")
-    p.set_defaults(func=run)

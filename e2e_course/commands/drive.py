@@ -1,18 +1,38 @@
-"""``e2e-course drive``: one closed-loop episode with a trained model, optionally saved as video."""
+"""``e2e-course drive``: one closed-loop episode with a trained model, optionally saved as a video
+(notebook 04; ``--backend gta``: notebook 05)."""
 from __future__ import annotations
+
+from .common import add_inference, add_preset, add_scenario, add_view
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--checkpoint", required=True, metavar="CKPT")
+    p.add_argument("--backend", default="highway", choices=["highway", "gta"])
+    add_preset(p)
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the preset's)")
+    p.add_argument("--seed", type=int, default=None, help="episode seed (default: the first held-out seed)")
+    p.add_argument("--video", metavar="OUT", help="out.gif or out.mp4")
+    add_scenario(p)
+    add_view(p)
+    add_inference(p)
+    p.add_argument("--window", default="Grand Theft Auto V", help="window title to capture (gta)")
+    p.add_argument("--fps", type=float, default=10.0, help="control rate in the game (gta)")
 
 
 def run(args) -> int:
     from ..backends import make_backend
     from ..drivers.model import ModelDriver
     from ..evaluate import load_scenario_config
-    scenario = load_scenario_config(args.scenario_config)
+    from ..presets import get_preset
+    preset = get_preset(args.preset)
+    args.duration = args.duration or preset.eval_seconds
+    scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
     driver = ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap)
     if args.backend == "gta":       # the game: the virtual pad drives, the person supervises on the real pad
         from ..gta.gamepad import GamepadReader
         backend = make_backend("gta", window=args.window, vpad="auto", human=GamepadReader(), fps=args.fps)
     else:
-        backend = make_backend(args.backend, scenario={**scenario, "duration": args.duration + 5})
+        backend = make_backend("highway", scenario={**scenario, "duration": args.duration + 5}, view=args.view)
     try:
         return _drive(args, driver, backend)
     finally:
@@ -20,8 +40,9 @@ def run(args) -> int:
 
 
 def _drive(args, driver, backend) -> int:
-    from ..evaluate import EVAL_SEED_BASE, TraceObserver, episode_metrics
+    from ..evaluate import TraceObserver, episode_metrics
     from ..loop import run_episode
+    from ..presets import EVAL_SEED_BASE
     from ..video import VideoObserver, save_video
     observers = [TraceObserver()]
     if args.video:
@@ -36,18 +57,3 @@ def _drive(args, driver, backend) -> int:
         path = save_video(observers[1].frames, args.video, fps=backend.fps)
         print(f"video written to {path}")
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("drive", help="let a trained model drive one episode (optionally save a video)")
-    p.add_argument("--checkpoint", required=True, metavar="CKPT")
-    p.add_argument("--backend", default="highway", choices=["highway", "gta"])
-    p.add_argument("--window", default="Grand Theft Auto V", help="window title to capture (gta)")
-    p.add_argument("--fps", type=float, default=10.0, help="control rate in the game (gta)")
-    p.add_argument("--video", metavar="OUT", help="out.gif or out.mp4")
-    p.add_argument("--duration", type=float, default=60.0)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--scenario-config", metavar="JSON")
-    p.add_argument("--gain", type=float, default=1.5)
-    p.add_argument("--throttle-cap", type=float, default=0.6)
-    p.set_defaults(func=run)

@@ -1,14 +1,37 @@
 """``e2e-course evaluate``: closed-loop metrics for a checkpoint or a baseline driver (notebook 04)."""
 from __future__ import annotations
 
-from ..drivers import ConstantDriver
-from ..drivers.model import ModelMismatchError
-from ..evaluate import EVAL_SEED_BASE, ScenarioConfigError
+from ..presets import EVAL_SEED_BASE
+from .common import (
+    add_constant_throttle,
+    add_inference,
+    add_preset,
+    add_progress,
+    add_scenario,
+    add_view,
+)
 
-USER_ERRORS = (ScenarioConfigError, ModelMismatchError)
+
+def add_arguments(p) -> None:
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--checkpoint", metavar="CKPT", help="a trained model (best.pt)")
+    who.add_argument("--driver", choices=["expert", "constant"], help="a baseline instead of a model")
+    add_preset(p)
+    p.add_argument("--episodes", type=int, default=None, help="held-out episodes (default: the preset's)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds per episode (default: the preset's)")
+    p.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
+                   help=f"first episode seed (default {EVAL_SEED_BASE}: never used for collection)")
+    add_scenario(p)
+    add_view(p)
+    add_inference(p)
+    add_constant_throttle(p)
+    p.add_argument("--device", default=None, help="for the model: auto (default), cpu, cuda")
+    p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
+    add_progress(p)
 
 
 def make_driver(args):
+    from ..drivers import ConstantDriver
     from ..drivers.expert import ExpertDriver
     from ..drivers.model import ModelDriver
     if args.checkpoint:
@@ -28,46 +51,28 @@ def summary_line(name: str, m: dict) -> str:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from ..backends import make_backend
     from ..evaluate import evaluate, finite_json, load_scenario_config
-    from ..recorder import atomic_write_json
-    from pathlib import Path
-    scenario = load_scenario_config(args.scenario_config)
-    duration = args.duration or scenario.pop("duration", None) or 60.0
+    from ..files import atomic_write_json
+    from ..presets import get_preset
+    preset = get_preset(args.preset)
+    scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
+    duration = args.duration or scenario.pop("duration", None) or preset.eval_seconds
+    episodes = args.episodes or preset.eval_episodes
     out = Path(args.json)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     driver = make_driver(args)
-    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5})
-    metrics = evaluate(driver, backend, episodes=args.episodes, seed=args.seed, duration=duration,
+    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
+    metrics = evaluate(driver, backend, episodes=episodes, seed=args.seed, duration=duration,
                        progress=not args.no_progress)
     name = getattr(driver, "kind", None) or driver.name
     result = {"drivers": {name: metrics},
-              "settings": {"episodes": args.episodes, "seed": args.seed, "duration_s": duration,
-                           "scenario": scenario, "checkpoint": args.checkpoint, "steering_gain": args.gain,
-                           "throttle_cap": args.throttle_cap}}
+              "settings": {"preset": preset.name, "episodes": episodes, "seed": args.seed, "duration_s": duration,
+                           "scenario": scenario, "view": args.view, "checkpoint": args.checkpoint,
+                           "steering_gain": args.gain, "throttle_cap": args.throttle_cap}}
     atomic_write_json(out, finite_json(result))
     print(summary_line(name, metrics))
     print(f"metrics written to {out}")
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("evaluate", help="drive held-out episodes and write closed-loop metrics as JSON")
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--checkpoint", metavar="CKPT", help="a trained model (best.pt)")
-    who.add_argument("--driver", choices=["expert", "constant"], help="a baseline instead of a model")
-    p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
-                   help=f"first episode seed (default {EVAL_SEED_BASE}: never used for collection)")
-    p.add_argument("--duration", type=float, default=None, help="seconds per episode (default 60)")
-    p.add_argument("--scenario-config", metavar="JSON", help="scenario overrides: a JSON file or inline object, "
-                   'e.g. \'{"lanes_count": 3, "vehicles_count": 30, "curves": false}\'')
-    p.add_argument("--gain", type=float, default=1.5, help="steering gain (paper 1.5)")
-    p.add_argument("--throttle-cap", type=float, default=0.6, help="throttle cap as a fraction (paper 0.6)")
-    p.add_argument("--constant-throttle", type=float, default=ConstantDriver().controls.throttle,
-                   help="throttle of the constant baseline (default: holds about 25 m/s)")
-    p.add_argument("--device", default=None)
-    p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
-    p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=run)

@@ -1,21 +1,35 @@
-"""``e2e-course train``: train PilotNet or the VGG-19 head on a dataset (notebook 03)."""
+"""``e2e-course train``: train PilotNet or a transfer model on a dataset (notebook 03)."""
 from __future__ import annotations
 
-from ..balance import BalanceError
-from ..checkpoint import CheckpointError
-from ..data import DataError
-from ..features import FeatureCacheError
-from ..models import MODEL_KINDS, ModelError
-from ..preprocess import PreprocessError
-from ..train import TrainError
-from ..weights import WeightsError, WeightsMissing
+from ..models import MODEL_KINDS
+from .common import add_preset, add_progress
 
-USER_ERRORS = (CheckpointError, TrainError, WeightsMissing, WeightsError, ModelError, FeatureCacheError,
-               DataError, BalanceError, PreprocessError)
+
+def add_arguments(p) -> None:
+    p.description += (" Writes RUN_DIR/best.pt, last.pt, history.json and history.csv; --resume continues "
+                      "an interrupted run.")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (from `e2e-course collect`)")
+    p.add_argument("--model", required=True, choices=MODEL_KINDS)
+    p.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder for checkpoints and history")
+    add_preset(p)
+    p.add_argument("--epochs", type=int, help="maximum epochs (default: the preset's; paper 20)")
+    p.add_argument("--batch-size", type=int, help="default: the preset's (paper 128)")
+    p.add_argument("--resume", action="store_true", help="continue RUN_DIR/last.pt (model, optimizer, history)")
+    p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet state_dict file (default: torchvision's cache)")
+    p.add_argument("--allow-random-init", action="store_true",
+                   help="a transfer model without pretrained weights: random conv filters (tests only; loudly warned)")
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", help="auto (CUDA, then mps, then CPU), cpu, cuda, cuda:1, mps")
+    p.add_argument("--cache-dir", metavar="DIR", help="feature cache of transfer models (default "
+                                                       "$E2E_COURSE_CACHE/features or ~/.cache/e2e_course/features)")
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    add_progress(p)
 
 
 def run(args) -> int:
     import warnings
+
     from ..train import train
     from ..weights import RandomInitWarning
     warnings.simplefilter("always", RandomInitWarning)
@@ -27,27 +41,3 @@ def run(args) -> int:
     print(f"{r.model_kind}: {r.stopped}; best epoch {r.best_epoch}, val loss {r.best_val_loss:.4f} "
           f"(RMSE steering {s:.1f}/100, throttle {t:.1f}/60); {r.wall_seconds:.0f} s; best checkpoint {r.best_checkpoint}")
     return 1 if r.stopped == "non_finite_loss" else 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("train", help="train pilotnet or vgg19 on a dataset folder",
-                              description="Train PilotNet from scratch or VGG-19 (frozen ImageNet convs, new head). "
-                                          "Writes RUN_DIR/best.pt, last.pt, history.json, history.csv.")
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (from `e2e-course collect`)")
-    p.add_argument("--model", required=True, choices=MODEL_KINDS)
-    p.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder for checkpoints and history")
-    p.add_argument("--epochs", type=int, help="maximum epochs (default: the preset's; paper 20)")
-    p.add_argument("--batch-size", type=int, help="default: the preset's (paper 128)")
-    p.add_argument("--preset", help="quick | laptop | paper (default $E2E_COURSE_PRESET or laptop)")
-    p.add_argument("--resume", action="store_true", help="continue RUN_DIR/last.pt (model, optimizer, history)")
-    p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet state_dict file (default: torchvision's cache)")
-    p.add_argument("--allow-random-init", action="store_true",
-                   help="VGG-19 without ImageNet weights: random conv filters (tests only; loudly warned)")
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", help="cpu, cuda, cuda:1 ... (default: CUDA if present)")
-    p.add_argument("--cache-dir", metavar="DIR", help="VGG-19 feature cache (default $E2E_COURSE_CACHE/features "
-                                                       "or ~/.cache/e2e_course/features)")
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes for PilotNet (default 0)")
-    p.add_argument("--no-progress", action="store_true", help="no tqdm bars")
-    p.set_defaults(func=run)

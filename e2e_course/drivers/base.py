@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 from ..backends.base import Observation
 from ..controls import Controls
+from ..presets import CONSTANT_THROTTLE
 
 
 @dataclass
@@ -45,7 +46,7 @@ class ConstantDriver(Driver):
 
     name = "constant"
 
-    def __init__(self, steering: float = 0.0, throttle: float = 23.0):
+    def __init__(self, steering: float = 0.0, throttle: float = CONSTANT_THROTTLE):
         self.controls = Controls(steering, throttle)
 
     def act(self, obs: Observation) -> DriverOutput:

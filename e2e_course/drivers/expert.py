@@ -18,16 +18,17 @@ import math
 import numpy as np
 
 from ..backends.base import Observation
-from ..backends.highway import throttle_for_acceleration
 from ..controls import Controls
-from ..dataset import DEFAULT_MIX
+from ..env import throttle_for_acceleration
+from ..errors import CourseError
+from ..presets import DEFAULT_MIX
 from .base import Driver, DriverOutput
 
 WHEELBASE = 5.0          # highway-env's kinematic car: heading rate ~ v * delta / length
 LABEL_MODES = ("corrective", "executed")
 
 
-class MixError(ValueError):
+class MixError(CourseError, ValueError):
     pass
 
 

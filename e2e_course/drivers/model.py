@@ -13,22 +13,25 @@ import numpy as np
 import torch
 
 from ..controls import FULL_BRAKE, STEERING_MAX, THROTTLE_MAX, Controls
+from ..errors import CourseError
+from ..presets import STEERING_GAIN, THROTTLE_CAP
 from .base import Driver, DriverOutput
 
 
-class ModelMismatchError(ValueError):
+class ModelMismatchError(CourseError, ValueError):
     """A checkpoint that cannot drive this backend (pre-processing or frame size)."""
 
 
 class ModelDriver(Driver):
     name = "model"
 
-    def __init__(self, checkpoint, steering_gain: float = 1.5, throttle_cap: float = 0.6, device=None,
+    def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
                  model=None, meta=None, cpu_threads: int | None = None):
         from ..checkpoint import load_model
         from ..preprocess import PreprocessConfig
         if model is None:
-            device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+            from ..device import pick_device
+            device = pick_device(device)
             model, meta = load_model(checkpoint, device=device)
         if not 0 < throttle_cap <= 1:
             raise ValueError(f"throttle_cap is a fraction of full throttle in (0, 1], got {throttle_cap}")

@@ -4,6 +4,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from ..errors import CourseError
+
 INSTALL = {
     "mss": "pip install mss",
     "dxcam": "pip install dxcam  (Windows only)",
@@ -14,11 +16,11 @@ INSTALL = {
 }
 
 
-class GTADependencyError(ImportError):
+class GTADependencyError(CourseError, ImportError):
     """A driver or library the GTA V backend needs is not installed (the message says how)."""
 
 
-class CaptureError(RuntimeError):
+class CaptureError(CourseError, RuntimeError):
     """The screen could not be grabbed (window gone, region off-screen, capture library failed)."""
 
 

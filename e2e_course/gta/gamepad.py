@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from ..controls import STEERING_MAX, THROTTLE_MAX, Controls
+from ..errors import CourseError
 from .deps import require
 
 DEFAULT_PATH = Path(os.environ.get("E2E_COURSE_GAMEPAD", Path.home() / ".e2e_course" / "gamepad.json"))
@@ -23,7 +24,7 @@ DEFAULT_PATH = Path(os.environ.get("E2E_COURSE_GAMEPAD", Path.home() / ".e2e_cou
 DEFAULT_AXES = {"win32": (0, 4, 5), "linux": (0, 2, 5), "darwin": (0, 4, 5)}
 
 
-class GamepadError(RuntimeError):
+class GamepadError(CourseError, RuntimeError):
     """No pad, a pad that does not match the saved mapping, or a bad mapping file."""
 
 
@@ -91,7 +92,7 @@ class PadMapping:
             raise GamepadError(f"{source}: {exc}") from None
 
     def save(self, path=DEFAULT_PATH) -> Path:
-        from ..recorder import atomic_write_json
+        from ..files import atomic_write_json
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(path, self.to_dict())
