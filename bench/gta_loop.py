@@ -76,7 +76,7 @@ def main():
         strided = args.grabs / (time.perf_counter() - t)
 
         model = PilotNet().eval()
-        config = default_config((H, W, 3), "gta")
+        config = default_config((H, W, 3), "screen")
         stages = {"preprocess": [], "model": []}
 
         class PilotNetDriver(Driver):

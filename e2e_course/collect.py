@@ -1,13 +1,16 @@
 """Record an expert dataset on the highway backend (``e2e-course collect``; notebook 01)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from tqdm.auto import tqdm
 
 from .backends import make_backend
+from .controls import STEERING_MAX, Controls
 from .dataset import DatasetError
-from .drivers.expert import ExpertDriver, parse_mix
+from .drivers.expert import WHEELBASE, ExpertDriver, parse_mix
+from .env import STEERING_RANGE
 from .loop import Observer, run_episode
 from .presets import DEFAULT_VIEW, get_preset
 from .recorder import DatasetRecorder
@@ -29,6 +32,41 @@ class ProgressBar(Observer):
         self.bar.close()
 
 
+RETURN_SECONDS = 2.0       # NVIDIA: side-camera labels steer back to the centre in 2 s
+
+
+def side_camera_label(label: Controls, shift_m: float, speed: float, seconds: float = RETURN_SECONDS) -> Controls:
+    """The label for a frame seen from a camera ``shift_m`` to the right (+) of the car.
+
+    Such a frame looks like the car is ``shift_m`` further right. The label adds the steering
+    that starts a smooth return, in ``seconds``, to where the centre camera is and to its
+    heading: along the path ``y(x) = d/2 * (1 + cos(pi x / L))`` with ``L = v * seconds``, whose
+    curvature at the start is ``k = pi^2 d / (2 L^2)``. The car's wheel angle for a curvature
+    is ``wheelbase * k`` (5 m), and a full stick is 0.05 rad, so the correction in stick units
+    is ``-100 * 5 * pi^2 * d / (2 * 0.05 * (v * seconds)^2)``: about -20 per metre at 25 m/s.
+    """
+    length = max(speed, 5.0) * seconds
+    curvature = math.pi ** 2 * shift_m / (2 * length ** 2)
+    correction = -WHEELBASE * curvature / STEERING_RANGE * STEERING_MAX
+    return Controls.clipped(label.steering + correction, label.throttle)
+
+
+class SideCameraRecorder(Observer):
+    """Records the side cameras' frames of each step (``obs.status.extra["side_frames"]``, from a
+    backend made with ``side_cameras=(-d, d)``) with :func:`side_camera_label` labels, tagged
+    ``side_camera``, into the same dataset as the centre camera."""
+
+    def __init__(self, recorder: DatasetRecorder):
+        self.recorder = recorder
+
+    def step(self, obs, decision, next_obs) -> None:
+        s = obs.status
+        for shift, frame in s.extra.get("side_frames", {}).items():
+            lat = None if s.lateral_offset is None else s.lateral_offset + shift
+            self.recorder.record(frame, side_camera_label(decision.target, shift, s.speed), s, "side_camera",
+                                 decision.controls, lateral_offset=lat, step=self.recorder.last_step)
+
+
 @dataclass
 class CollectResult:
     out: str
@@ -43,11 +81,13 @@ class CollectResult:
 def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str | None = None,
             label_mode: str = "corrective", view: str = DEFAULT_VIEW, scenario: dict | None = None,
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
-            backend=None) -> CollectResult:
+            side_cameras: float | None = None, backend=None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
     Episodes start on seeds ``seed, seed+1, ...`` (after the seeds already in ``out``) and
-    cycle through the start lanes, so no lane dominates.
+    cycle through the start lanes, so no lane dominates. ``side_cameras=d`` also records the
+    same instants from cameras ``d`` m left and right (dashcam view), labelled by
+    :func:`side_camera_label`; they count towards ``frames``.
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
@@ -55,10 +95,12 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
         raise DatasetError(f"--frames must be a positive number of frames, got {frames}")
     mix = parse_mix(mix)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
-    backend = backend or make_backend("highway", scenario=scenario, view=view)
+    shifts = (-float(side_cameras), float(side_cameras)) if side_cameras else ()
+    backend = backend or make_backend("highway", scenario=scenario, view=view, side_cameras=shifts)
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
                                extra={"label_mode": label_mode, "view": view, "scenario": scenario,
-                                      "mix": mix, "driver": "expert"})
+                                      "mix": mix, "driver": "expert", "side_cameras_m": side_cameras})
+    observers = [recorder, SideCameraRecorder(recorder)] if shifts else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]
     next_seed = max(seed, max(seeds) + 1) if seeds else seed
@@ -73,7 +115,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
         while recorder.frames_recorded < frames:
             if hasattr(backend, "start_lane"):
                 backend.start_lane = episode % lanes
-            run_episode(backend, driver, [recorder, bar], seed=next_seed, episode=episode,
+            run_episode(backend, driver, [*observers, bar], seed=next_seed, episode=episode,
                         duration=episode_seconds or p.episode_seconds, on_failure="stop",
                         should_stop=lambda: recorder.frames_recorded >= frames)
             episode += 1

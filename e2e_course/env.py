@@ -31,7 +31,7 @@ from gymnasium import spaces
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .presets import DEFAULT_VIEW
 from .scenario import CourseHighwayEnv, check_scenario
-from .views import make_view
+from .views import ViewError, make_view
 
 ENV_ID = "e2e_course/Highway-v0"
 ROADS = ("course", "highway-v0")
@@ -78,11 +78,16 @@ def make_sim(road: str, scenario: dict):
         allowed = set(HighwayEnv.default_config())
         config = {k: v for k, v in config.items() if k in allowed}
         sim = HighwayEnv(config={"duration": 10_000, **config}, render_mode="rgb_array")
-    # The env reads the simulator's state, never its own observation: skip building it
-    # (highway-env's Kinematics observation goes through pandas, about 5 ms a step).
+    skip_observation(sim)
+    return sim
+
+
+def skip_observation(sim) -> None:
+    """The env reads the simulator's state, never its own observation: skip building it
+    (highway-env's Kinematics observation goes through pandas, about 5 ms a step). The
+    simulator makes a new observation object at every reset, so call this after each."""
     blank = np.zeros(sim.observation_space.shape, sim.observation_space.dtype)
     sim.observation_type.observe = lambda: blank
-    return sim
 
 
 class CourseEnv(gym.Env):
@@ -93,14 +98,18 @@ class CourseEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
     def __init__(self, scenario: dict | None = None, view: str = DEFAULT_VIEW, road: str = "course",
-                 render_mode: str | None = "rgb_array", frames: bool = True, action_units: str = "normalized"):
+                 render_mode: str | None = "rgb_array", frames: bool = True, action_units: str = "normalized",
+                 side_cameras: tuple = ()):
         if action_units not in ACTION_UNITS:
             raise ValueError(f"action_units must be one of {ACTION_UNITS}, got {action_units!r}")
         _headless_sdl()
         self.scenario = check_scenario(scenario)
         self.sim = make_sim(road, self.scenario)
         self.view_name, self.road, self.frames, self.render_mode = view, road, frames, render_mode
-        self.view = make_view(view, self.sim)
+        self.view = make_view(view, self.sim, self.scenario)
+        self.side_cameras = tuple(float(d) for d in side_cameras)
+        if self.side_cameras and view != "dashcam":
+            raise ViewError(f"side cameras need the dashcam view, not {view!r}")
         self.fps = float(self.sim.config["policy_frequency"])
         hz = self.scenario.get("control_hz")
         self.control_period = max(1, int(round(self.fps / hz))) if hz else 1
@@ -121,10 +130,12 @@ class CourseEnv(gym.Env):
         super().reset(seed=seed)
         self.sim.config["initial_lane_id"] = (options or {}).get("initial_lane_id", self.start_lane)
         self.sim.reset(seed=seed)
+        skip_observation(self.sim)
+        self.view.reset(seed)
         self.lane_id = self.sim.vehicle.lane_index[2]
         self.distance, self.steps = 0.0, 0
         self.applied, self._commands = np.zeros(2, np.float32), []
-        return self._frame(), {"status": self.status()}
+        return self._frame(), self._info()
 
     def step(self, action):
         command = self._checked(action)
@@ -135,10 +146,10 @@ class CourseEnv(gym.Env):
         moved = float(np.linalg.norm(v.position - before))
         self.distance += moved
         self.steps += 1
-        status = self.status()
-        failed = status["collided"] or status["out_of_lane"]
+        info = self._info(applied=applied.tolist())
+        failed = info["status"]["collided"] or info["status"]["out_of_lane"]
         reward = moved + (FAILURE_REWARD if failed else 0.0)
-        return self._frame(), reward, failed, self._truncated(), {"status": status, "applied": applied.tolist()}
+        return self._frame(), reward, failed, self._truncated(), info
 
     def render(self):
         return self._frame()
@@ -174,6 +185,19 @@ class CourseEnv(gym.Env):
         return np.array([np.clip(2 * (acc - lo) / (hi - lo) - 1, -1, 1), command[0] / STEERING_MAX], np.float32)
 
     # -- state --------------------------------------------------------------------------------
+    def _info(self, **extra) -> dict:
+        info = {"status": self.status(), **extra}
+        if self.side_cameras and self.frames:       # the same instant, cameras moved sideways
+            info["side_frames"] = {d: self.view.render(shift_m=d) for d in self.side_cameras}
+        return info
+
+    def topdown(self) -> np.ndarray:
+        """The heading-aligned top-down map of this instant (videos show it beside the dashcam)."""
+        if getattr(self, "_topdown", None) is None:
+            from .views import TopDownView
+            self._topdown = self.view if self.view_name == "heading" else TopDownView(self.sim, "heading")
+        return self._topdown.render()
+
     def _frame(self) -> np.ndarray:
         if not self.frames:
             return np.zeros(self.view.frame_shape, np.uint8)

@@ -29,7 +29,6 @@ from .errors import CourseError
 COLOURS = ("yuv", "rgb", "rgb_imagenet")
 IMAGENET_MEAN = (0.485 * 255, 0.456 * 255, 0.406 * 255)
 IMAGENET_STD = (0.229 * 255, 0.224 * 255, 0.225 * 255)
-HIGHWAY_KEEP_BEHIND = 32     # highway frames: columns left of this show ~11 m behind the car
 GTA_SKY_FRACTION = 0.4       # screen grab: the top 40% is sky and trees
 
 
@@ -114,27 +113,32 @@ class PreprocessConfig:
         return 3, self.out_height, self.out_width
 
 
-def default_config(frame_shape, backend: str = "highway", colour: str = "yuv") -> PreprocessConfig:
-    """The course's crop for a backend's frames.
+def default_config(frame_shape, view: str = "dashcam", colour: str = "yuv") -> PreprocessConfig:
+    """The course's crop for a view's frames (notebook 02 shows each).
 
-    ``highway``: the top-down frame has the road ahead to the right; drop the 32 columns
-    behind the car (columns 32..232 of a 66x232 frame, already 200x66). ``gta``: drop the top
-    40% of a screen grab (sky, trees); for 16:9 what remains has PilotNet's 3:1 aspect. Any
-    other backend: the whole frame.
+    ``dashcam``: the paper's crop, removing the sky down to a few rows above the horizon
+    (rows 22..88 of a 200x88 frame: already 200x66). ``heading``/``world`` (top-down): drop the
+    32 columns behind the car (columns 32..232 of a 66x232 frame). ``screen`` (a GTA V grab):
+    drop the top 40% (sky, trees); for 16:9 what remains has PilotNet's 3:1 aspect. Anything
+    else: the whole frame.
     """
     h, w = int(frame_shape[0]), int(frame_shape[1])
-    name = str(backend).lower()
-    if name.startswith("highway"):
+    if view == "dashcam":
+        from .camera import Camera
+        top, bottom = Camera(width=w, height=h).crop_rows()
+        return PreprocessConfig(top=top, bottom=bottom, colour=colour)
+    if view in ("heading", "world"):
         keep = min(w, int(round(h * 200 / 66)))      # 200x66 aspect, the columns ahead of the car
         return PreprocessConfig(left=w - keep, colour=colour)
-    if name.startswith("gta"):
+    if view == "screen":
         return PreprocessConfig(top=int(round(h * GTA_SKY_FRACTION)), colour=colour)
     return PreprocessConfig(colour=colour)
 
 
 def config_for_dataset(ds, colour: str = "yuv") -> PreprocessConfig:
     """:func:`default_config` for an opened :class:`~e2e_course.dataset.DrivingDataset`."""
-    return default_config(ds.frame_shape, ds.manifest.get("backend", "highway"), colour=colour)
+    from .dataset import dataset_view
+    return default_config(ds.frame_shape, dataset_view(ds.manifest), colour=colour)
 
 
 def _check_frames(frames: np.ndarray, what: str) -> None:
@@ -144,13 +148,11 @@ def _check_frames(frames: np.ndarray, what: str) -> None:
         raise PreprocessError(f"{what} must be uint8 RGB (0..255), got dtype {frames.dtype}")
 
 
-def preprocess_batch(frames: np.ndarray, config: PreprocessConfig | None = None) -> torch.Tensor:
+def preprocess_batch(frames: np.ndarray, config: PreprocessConfig) -> torch.Tensor:
     """(N, H, W, 3) uint8 RGB frames -> float32 tensor (N, 3, out_height, out_width)."""
     _check_frames(frames, "frames")
     if frames.ndim != 4 or frames.shape[-1] != 3:
         raise PreprocessError(f"frames must have shape (N, H, W, 3), got {frames.shape}")
-    if config is None:
-        config = default_config(frames.shape[1:])
     top, bottom, left, right = config.crop_box(frames.shape[1:])
     n, oh, ow = len(frames), config.out_height, config.out_width
     x = frames[:, top:bottom, left:right]
@@ -167,9 +169,9 @@ def preprocess_batch(frames: np.ndarray, config: PreprocessConfig | None = None)
     return torch.from_numpy(out)
 
 
-def preprocess(frame: np.ndarray, config: PreprocessConfig | None = None) -> torch.Tensor:
+def preprocess(frame: np.ndarray, config: PreprocessConfig) -> torch.Tensor:
     """One (H, W, 3) uint8 RGB frame -> float32 tensor (3, 66, 200); the same pixels as
-    :func:`preprocess_batch` gives for that frame. ``config=None`` uses the highway default."""
+    :func:`preprocess_batch` gives for that frame."""
     _check_frames(frame, "frame")
     if frame.ndim != 3 or frame.shape[-1] != 3:
         raise PreprocessError(f"frame must have shape (H, W, 3) RGB, got {frame.shape}")

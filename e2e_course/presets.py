@@ -21,7 +21,7 @@ DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}   # perce
 INTERVENTION_COST_S = 6.0      # NVIDIA's autonomy metric: each intervention costs 6 s
 EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation never does
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
-DEFAULT_VIEW = "heading"       # the camera of new datasets (see e2e_course.views)
+DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.views)
 
 ENV_VAR = "E2E_COURSE_PRESET"
 DEFAULT_PRESET = "laptop"

@@ -68,16 +68,16 @@ def resume_manifest(root: Path, backend: str, frame_shape, view: str | None) -> 
     """The manifest of the dataset at ``root``, checked against what this recording makes."""
     manifest = read_manifest(root)
     where = root / MANIFEST
+    old_view = manifest.get("settings", {}).get("view")
+    if view is not None and old_view is not None and old_view != view:
+        raise DatasetError(f"{where}: existing dataset was recorded with view {old_view!r}, this recording "
+                           f"uses {view!r}; choose another --out")
     if tuple(manifest["frame_shape"]) != tuple(frame_shape):
         raise DatasetError(f"{where}: existing dataset has frame_shape {manifest['frame_shape']}, this "
                            f"recording makes {list(frame_shape)}; choose another --out")
     if manifest["backend"] != backend:
         raise DatasetError(f"{where}: existing dataset is from backend {manifest['backend']!r}, "
                            f"not {backend!r}; choose another --out")
-    old_view = manifest.get("settings", {}).get("view")
-    if view is not None and old_view is not None and old_view != view:
-        raise DatasetError(f"{where}: existing dataset was recorded with view {old_view!r}, this recording "
-                           f"uses {view!r}; choose another --out")
     return manifest
 
 
@@ -217,7 +217,7 @@ class DatasetRecorder(Observer):
 
     def step(self, obs, decision, next_obs) -> None:
         self.record(obs.frame, decision.target, obs.status, decision.strategy, decision.controls)
-        self._step += 1
+        self.last_step, self._step = self._step, self._step + 1
         n = next_obs.status
         departed = int(n.out_of_lane and not n.collided)
         self._episode["collisions"] += int(n.collided)
@@ -225,13 +225,15 @@ class DatasetRecorder(Observer):
         self.manifest["collisions"] += int(n.collided)
         self.manifest["unintended_lane_departures"] += departed
 
-    def record(self, frame, label, status, strategy: str, executed, lateral_offset: float | None = None) -> None:
+    def record(self, frame, label, status, strategy: str, executed, lateral_offset: float | None = None,
+               step: int | None = None) -> None:
         """Buffer one frame with its label; flushes every ``flush_seconds``. ``lateral_offset``
-        overrides the status's (a side camera sees the road from a shifted place)."""
+        overrides the status's (a side camera sees the road from a shifted place); ``step``
+        the step number (another camera's frame of the same instant)."""
         lat = status.lateral_offset if lateral_offset is None else lateral_offset
         seed = self._episode["seed"]
         self.buffer.add(frame, label, (
-            self._episode["episode"], -1 if seed is None else seed, self._step, status.time,
+            self._episode["episode"], -1 if seed is None else seed, self._step if step is None else step, status.time,
             STRATEGIES.index(strategy), status.speed, np.nan if lat is None else lat,
             np.nan if status.heading_error is None else status.heading_error,
             -1 if status.lane_index is None else status.lane_index, executed.steering, executed.throttle))

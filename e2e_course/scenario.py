@@ -60,7 +60,7 @@ SETTINGS: dict[str, Setting] = {
     "control_hz": Setting("float", 1.0, 60.0, "how often the driver's command is taken (null: every step)",
                           optional=True),
     "latency_steps": Setting("int", 0, 10, "steps between a frame and its command reaching the car"),
-    "lighting": Setting("choice", doc="dashcam light: day, dusk or night", choices=("day", "dusk", "night")),
+    "lighting": Setting("choice", doc="dashcam light", choices=("day", "dusk", "overcast", "night")),
     "shadows": Setting("float", 0.0, 1.0, "dashcam: density of shadows across the road (0: none)"),
 }
 

@@ -1,10 +1,14 @@
 """What the camera shows: the frames the course records and its models see (notebook 01).
 
-A view turns the simulator's state into an RGB frame. ``heading`` and ``world`` are top-down
-maps (highway-env's own pygame render, 3 px per metre; ``heading`` rotated so the car points
-right). A measurement in the course's early runs found that with the world-aligned view the
-car's heading is invisible and a cloned policy oscillates out of its lane under disturbance,
-which is why ``heading`` rotates it.
+A view turns the simulator's state into an RGB frame:
+
+* ``dashcam`` (the default): the driver's-eye view the paper's car had, a perspective camera
+  1.4 m above the road (:mod:`e2e_course.camera`, :mod:`e2e_course.dashcam`), 200x88 with sky,
+  horizon and cars ahead drawn as boxes; the scenario's ``lighting`` and ``shadows`` set its light;
+* ``heading``: highway-env's top-down map, 3 px per metre, rotated so the car points right;
+* ``world``: the same map in the world's axes. A measurement in the course's early runs found
+  that with it the car's heading is invisible and a cloned policy oscillates out of its lane
+  under disturbance, which is why ``heading`` rotates it.
 """
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ import numpy as np
 
 from .errors import CourseError
 
-VIEWS = ("heading", "world")
+VIEWS = ("dashcam", "heading", "world")
 TOPDOWN_SHAPE = (66, 232, 3)
 PX_PER_M = 3.0
 EGO_PIXEL = (65, 33)                 # (x, y) of the ego centre in a top-down frame
@@ -49,6 +53,9 @@ class TopDownView:
                           scaling=PX_PER_M * s)
         self._render_ego = np.array([centre[0] * size[0], centre[1] * size[1]])
 
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
     def render(self) -> np.ndarray:
         img = self.sim.render()
         h, w, _ = TOPDOWN_SHAPE
@@ -70,6 +77,26 @@ class TopDownView:
                               borderValue=GREY)
 
 
-def make_view(view: str, sim):
+class DashcamView:
+    """The driver's-eye camera (:class:`~e2e_course.dashcam.DashcamRenderer`) on the simulator's ego."""
+
+    def __init__(self, sim, lighting: str = "day", shadows: float = 0.0, seed: int = 0):
+        from .dashcam import DashcamRenderer, Lighting
+        self.sim = sim
+        self.renderer = DashcamRenderer(lighting=Lighting(time_of_day=lighting, shadows=shadows), seed=seed)
+        self.frame_shape = self.renderer.frame_shape
+
+    def reset(self, seed: int | None = None) -> None:
+        self.renderer.reset(seed)
+
+    def render(self, shift_m: float = 0.0, labels: bool = False):
+        """The frame (and with ``labels`` the class map) from the camera, moved ``shift_m`` sideways."""
+        return self.renderer.render(self.sim.road, self.sim.vehicle, labels=labels, shift_m=shift_m)
+
+
+def make_view(view: str, sim, scenario: dict | None = None):
     """The view object for ``view`` on simulator ``sim`` (a highway-env env)."""
-    return TopDownView(sim, check_view(view))
+    scenario = scenario or {}
+    if check_view(view) == "dashcam":
+        return DashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
+    return TopDownView(sim, view)

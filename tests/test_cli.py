@@ -58,7 +58,7 @@ def test_module_entry_point_runs():
 
 def test_sample_dataset_is_valid_and_small():
     ds = open_dataset("datasets/sample")
-    assert len(ds) == 210 and ds.frame_shape == (66, 232, 3)
+    assert len(ds) == 180 and ds.frame_shape == (88, 200, 3) and ds.manifest["settings"]["view"] == "dashcam"
     assert set(ds.strategies) == {"lane_center", "recovery", "braking"}
     assert np.isfinite(ds.controls).all()
     size = sum(p.stat().st_size for p in ds.root.rglob("*") if p.is_file())

@@ -69,7 +69,7 @@ def test_split_errors(ds):
 
 
 def test_training_path_equals_driving_path(ds):
-    config = default_config(ds.frame_shape, "highway")
+    config = default_config(ds.frame_shape, "heading")
     fd = FrameDataset(ds, config=config)
     for i in (0, 7, len(ds) - 1):
         x, y = fd[i]
@@ -80,7 +80,7 @@ def test_training_path_equals_driving_path(ds):
 
 
 def test_augmented_items_keep_label_consistency(ds):
-    fd = FrameDataset(ds, config=default_config(SHAPE), augment=Augmenter(p_flip=1.0, p_darken=0.0))
+    fd = FrameDataset(ds, config=default_config(SHAPE, "heading"), augment=Augmenter(p_flip=1.0, p_darken=0.0))
     x, y = fd[3]
     s, t = ds.controls[3]
     assert torch.allclose(y, torch.tensor([-s / 100, t / 60]))

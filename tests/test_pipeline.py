@@ -74,16 +74,27 @@ def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path):
 def test_drive_command_writes_a_gif(tmp_path, capsys):
     torch.manual_seed(0)
     model = PilotNet()
-    config = default_config((66, 232, 3), "highway")
+    config = default_config((88, 200, 3), "dashcam")
     ckpt = save_checkpoint(tmp_path / "best.pt", model,
-                           make_meta(model, config.to_dict(), "test", 1, 0.1, frame_shape=[66, 232, 3],
-                                     backend="highway"))
+                           make_meta(model, config.to_dict(), "test", 1, 0.1, frame_shape=[88, 200, 3],
+                                     backend="highway", view="dashcam"))
     gif = tmp_path / "out.gif"
     rc = main(["drive", "--checkpoint", str(ckpt), "--video", str(gif), "--duration", "3",
                "--scenario-config", '{"vehicles_count": 4}'])
     assert rc == 0
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
     with Image.open(gif) as im:
-        assert im.size == (232 * 2, 66 * 2)          # VideoObserver's default scale 2
+        assert im.size == (200 * 3, 88 * 3)          # the dashcam at scale 3, with its top-down inset
         assert im.n_frames > 10                      # 3 s at 15 FPS, identical frames may merge
     assert "video written to" in capsys.readouterr().out
+
+
+def test_drive_refuses_a_checkpoint_of_another_view_naming_both(tmp_path, capsys):
+    model = PilotNet()
+    config = default_config((66, 232, 3), "heading")
+    ckpt = save_checkpoint(tmp_path / "best.pt", model,
+                           make_meta(model, config.to_dict(), "test", 1, 0.1, frame_shape=[66, 232, 3],
+                                     backend="highway", view="heading"))
+    assert main(["drive", "--checkpoint", str(ckpt), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "trained on the 'heading' view" in err and "'dashcam'" in err

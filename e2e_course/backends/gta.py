@@ -50,6 +50,7 @@ class GTABackend:
     """
 
     name = "gta"
+    view = "screen"              # what the model sees: a grab of the game window
     paced = True                   # step() holds the rate itself (drivers need not sleep)
 
     def __init__(self, region=None, window: str | None = None, capture=None, vpad=None, human=None,

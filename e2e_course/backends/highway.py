@@ -25,9 +25,9 @@ class HighwayBackend:
     name = "highway"
 
     def __init__(self, scenario: dict | None = None, view: str = DEFAULT_VIEW, road: str = "course",
-                 render: bool = True):
+                 render: bool = True, side_cameras: tuple = ()):
         self.env = gym.make(ENV_ID, scenario=scenario, view=view, road=road, frames=render,
-                            action_units="paper", disable_env_checker=True)
+                            action_units="paper", side_cameras=side_cameras, disable_env_checker=True)
         self.task = self.env.unwrapped
         self.view, self.scenario = view, self.task.scenario
         self.frame_shape = tuple(self.task.observation_space.shape)
@@ -53,11 +53,17 @@ class HighwayBackend:
     # -- protocol -------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> Observation:
         frame, info = self.env.reset(seed=seed)
-        return Observation(frame, DrivingStatus(**info["status"]), done=False)
+        return Observation(frame, self._status(info), done=False)
 
     def step(self, controls: Controls) -> Observation:
         frame, _, _, truncated, info = self.env.step(self.action_for(controls))
-        return Observation(frame, DrivingStatus(**info["status"]), done=bool(truncated))
+        return Observation(frame, self._status(info), done=bool(truncated))
+
+    @staticmethod
+    def _status(info: dict) -> DrivingStatus:
+        """The status; side-camera frames of the same instant ride along in ``extra``."""
+        extra = {"side_frames": info["side_frames"]} if "side_frames" in info else {}
+        return DrivingStatus(**info["status"], extra=extra)
 
     def intervene(self) -> Observation:
         """Put the ego back on its lane centre, aligned and uncrashed (a safety driver's takeover)."""
@@ -73,6 +79,10 @@ class HighwayBackend:
 
     def render(self) -> np.ndarray:
         return self.task.render()
+
+    def topdown(self) -> np.ndarray:
+        """The top-down map of this instant, rotated with the car (for video insets)."""
+        return self.task.topdown()
 
     def close(self) -> None:
         self.env.close()

@@ -12,6 +12,9 @@ def add_arguments(p) -> None:
                    help="lane_center,recovery,braking percentages summing to 100 (default: the paper's 45,20,35)")
     p.add_argument("--labels", default="corrective", choices=["corrective", "executed"],
                    help="steering label during intended drifts (default corrective)")
+    p.add_argument("--side-cameras", type=float, default=None, metavar="OFFSET_M",
+                   help="also record from cameras OFFSET_M metres left and right (dashcam view), labelled "
+                        "to steer back to the centre in 2 s, tagged side_camera")
     add_view(p)
     add_preset(p)
     add_scenario(p)
@@ -23,6 +26,7 @@ def run(args) -> int:
     from ..evaluate import load_scenario_config
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
+                side_cameras=args.side_cameras,
                 progress=not args.no_progress)
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")

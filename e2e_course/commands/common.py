@@ -10,7 +10,7 @@ from ..presets import (
     THROTTLE_CAP,
 )
 
-VIEW_CHOICES = ("heading", "world")
+VIEW_CHOICES = ("dashcam", "heading", "world")
 
 
 def add_preset(p) -> None:

@@ -46,7 +46,8 @@ def _drive(args, driver, backend) -> int:
     from ..video import VideoObserver, save_video
     observers = [TraceObserver()]
     if args.video:
-        observers.append(VideoObserver(stride=1))
+        inset = backend.topdown if getattr(backend, "view", None) == "dashcam" else None
+        observers.append(VideoObserver(stride=1, scale=3 if inset else 2, title=f"{driver.kind} drives", inset=inset))
     summary = run_episode(backend, driver, observers, seed=args.seed if args.seed is not None else EVAL_SEED_BASE,
                           duration=args.duration, on_failure="reset")
     m = episode_metrics(summary, observers[0].arrays())

@@ -48,8 +48,13 @@ class ModelDriver(Driver):
         self.cpu_threads = cpu_threads if cpu_threads is not None else (1 if self.kind == "pilotnet" else 0)
 
     def check_backend(self, backend) -> None:
-        """Fail before driving if this checkpoint's pre-processing cannot take the backend's frames."""
+        """Fail before driving if this checkpoint cannot take the backend's frames: another view,
+        another frame size or backend, or a crop that does not fit."""
         from ..preprocess import PreprocessError, preprocess
+        trained_view, view = self.meta.get("view"), getattr(backend, "view", None)
+        if trained_view is not None and view is not None and trained_view != view:
+            raise ModelMismatchError(f"checkpoint was trained on the {trained_view!r} view, the backend shows "
+                                     f"{view!r}; drive with --view {trained_view} or train on {view} frames")
         trained = self.meta.get("frame_shape")
         if trained is not None and tuple(trained) != tuple(backend.frame_shape):
             raise ModelMismatchError(f"checkpoint was trained on frames {tuple(trained)}, backend "
