@@ -1,9 +1,13 @@
-"""Checkpoints: a model's state_dict plus everything needed to use it again (notebook 03).
+"""Checkpoints: a model's trained weights plus everything needed to use it again (notebook 03).
 
 The metadata carries the model kind and settings, the pre-processing config (so the model
-driver of notebook 04 pre-processes exactly as training did), the label scaling, the dataset
-manifest hash and the package version. Files are written atomically and read with
-``torch.load(weights_only=True)``: plain tensors, numbers and strings, never pickled code.
+driver of notebook 04 pre-processes exactly as training did), the label scaling, the view and
+frame shape, the dataset manifest hash and the package version. A transfer model's checkpoint
+holds only its trained head and the identity of its frozen backbone's weights (which file,
+its sha256): loading rebuilds the backbone from those weights and refuses other ones, so
+``best.pt`` is a few MB instead of carrying 80 MB of frozen VGG-19 convolutions. Files are
+written atomically and read with ``torch.load(weights_only=True)``: plain tensors, numbers and
+strings, never pickled code.
 """
 from __future__ import annotations
 
@@ -18,10 +22,10 @@ import torch
 from ._version import __version__
 from .errors import CourseError
 from .files import atomic_write_bytes
-from .models import MODEL_KINDS, ModelError, build_model, model_kind
+from .models import MODEL_KINDS, ModelError, build_model, is_transfer, model_kind
 
 FORMAT = "e2e_course.checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # 2: transfer models keep their head only
 LABEL_SCALE = {"steering": 100.0, "throttle": 60.0}   # network output x scale = paper units
 REQUIRED = ("model_kind", "model_config", "preprocess", "label_scale", "dataset_hash",
             "package_version", "epoch", "val_loss")
@@ -58,8 +62,7 @@ def save_checkpoint(path: str | os.PathLike, model, meta: dict, train_state: dic
     if missing:
         raise CheckpointError(f"{path}: metadata lacks {', '.join(missing)}")
     path = Path(path)
-    obj = {"format": FORMAT, "format_version": FORMAT_VERSION, "meta": meta,
-           "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
+    obj = {"format": FORMAT, "format_version": FORMAT_VERSION, "meta": meta, "state_dict": trained_state(model)}
     if train_state is not None:
         obj["train_state"] = train_state
     atomic_write_bytes(path, lambda f: torch.save(obj, f))
@@ -115,18 +118,43 @@ def check_compatible(meta: dict, path="checkpoint", model_kind: str | None = Non
                               f"this run uses {dataset_hash}")
 
 
+def trained_state(model) -> dict:
+    """The weights a checkpoint keeps: everything for PilotNet, the head alone for a transfer model."""
+    state = model.head.state_dict() if is_transfer(model) else model.state_dict()
+    prefix = "head." if is_transfer(model) else ""
+    return {prefix + k: v.detach().cpu() for k, v in state.items()}
+
+
+def load_trained_state(model, state: dict, path="checkpoint") -> None:
+    """Put :func:`trained_state` back (strict: every key and shape must match)."""
+    try:
+        if is_transfer(model):
+            model.head.load_state_dict({k[len("head."):]: v for k, v in state.items() if k.startswith("head.")})
+        else:
+            model.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: weights do not fit a {model_kind(model)} with {model.config}: "
+                              f"{str(exc).splitlines()[0]}") from None
+
+
 def model_from_checkpoint(obj: dict, path="checkpoint"):
-    """Build the model described by a loaded checkpoint and load its weights."""
+    """Build the model described by a loaded checkpoint: its trained weights, and for a transfer
+    model the frozen backbone rebuilt from the weights it was trained with."""
+    from .weights import WeightsError, restore_backbone
     meta = obj["meta"]
     try:
         model = build_model(meta["model_kind"], **meta["model_config"])
     except ModelError as exc:
         raise CheckpointError(f"{path}: {exc}") from None
-    try:
-        model.load_state_dict(obj["state_dict"])
-    except RuntimeError as exc:
-        raise CheckpointError(f"{path}: weights do not fit a {meta['model_kind']} with "
-                              f"{meta['model_config']}: {str(exc).splitlines()[0]}") from None
+    if is_transfer(model):
+        if not isinstance(meta.get("backbone_weights"), dict):
+            raise CheckpointError(f"{path}: a {meta['model_kind']} checkpoint without backbone_weights "
+                                  "(which ImageNet file its frozen layers came from)")
+        try:
+            restore_backbone(model, meta["backbone_weights"])
+        except WeightsError as exc:
+            raise CheckpointError(f"{path}: {exc}") from None
+    load_trained_state(model, obj["state_dict"], path)
     return model
 
 

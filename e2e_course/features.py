@@ -1,10 +1,16 @@
-"""Frozen VGG-19 conv features, computed once and cached on disk (notebook 03).
+"""A frozen backbone's features, computed once and cached on disk (notebook 03).
 
-The conv stack is frozen, so its output for a given frame never changes: computing it every
-epoch is wasted work (``bench/train.py`` measures how much). One ``.npy`` per augmentation
-variant (``original``, ``flip``, optionally ``dark`` / ``flip_dark``) holds the features of
-every frame of a dataset. The file name is a hash of the dataset manifest, the pre-processing
-config, the weights identity and the variant, so changing any of them is a cache miss.
+A transfer model's conv stack is frozen, so its output for a given frame never changes:
+computing it every epoch is wasted work (``bench/train.py`` measures how much). One ``.npy``
+per augmentation variant holds the features of the frames: ``original`` (every frame),
+``flip``, ``dark`` and ``flip_dark`` (the training frames). With the Augmenter's probabilities
+(flip 0.5, darken 0.3) each epoch draws one variant per frame, so the head sees the same
+augmentations, with the same odds, as PilotNet does on the fly; the one difference is that a
+cached frame's darkening factor is drawn once (seeded by its index, from the Augmenter's range)
+instead of every epoch. The file name is a hash of the dataset manifest, the pre-processing
+config, the backbone and its weights' identity, the variant and its darkening range, so
+changing any of them is a cache miss; the weights' identity is part of every key, so a cache
+written with other weights is never reused.
 """
 from __future__ import annotations
 
@@ -23,17 +29,17 @@ from .checkpoint import dataset_hash
 from .dataset import dataset_view
 from .errors import CourseError
 from .files import atomic_save_npy, atomic_write_json
-from .models import vgg_feature_shape
+from .models import feature_shape
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 VARIANTS = ("original", "flip", "dark", "flip_dark")
-DARK_FACTOR = 0.65      # the middle of the Augmenter's default darkening range (0.4, 0.9)
+DARK_RANGE = (0.4, 0.9)    # the Augmenter's default darkening range
 CACHE_ENV = "E2E_COURSE_CACHE"
-STORE_DTYPE = np.float16   # halves the disk: 12 KB per frame and variant at 66x200
+STORE_DTYPE = np.float16   # halves the disk: 12-13 KB per frame and variant at 66x200
 
 
 class FeatureCacheError(CourseError, ValueError):
-    """An unknown variant or an unusable cache folder."""
+    """An unknown variant, an unusable cache folder, or frames the cache does not cover."""
 
 
 def default_cache_dir() -> Path:
@@ -42,16 +48,25 @@ def default_cache_dir() -> Path:
     return Path(root) / "features"
 
 
-def apply_variant(frames: np.ndarray, variant: str, axis: int) -> np.ndarray:
-    """(N, H, W, 3) frames as the augmentation ``variant`` sees them."""
+def dark_factors(indices, dark_range=DARK_RANGE, seed: int = 0) -> np.ndarray:
+    """Each frame's darkening factor, fixed by its index (the cache's stand-in for the
+    Augmenter's per-epoch draw from the same range)."""
+    lo, hi = dark_range
+    u = np.random.default_rng(seed).random(int(np.max(indices, initial=-1)) + 1)
+    return lo + (hi - lo) * u[np.asarray(indices, np.int64)]
+
+
+def apply_variant(frames: np.ndarray, variant: str, axis: int, factors=None) -> np.ndarray:
+    """(N, H, W, 3) frames as the augmentation ``variant`` sees them (``factors``: the
+    per-frame darkening factors of the ``dark`` variants)."""
     if variant not in VARIANTS:
         raise FeatureCacheError(f"unknown feature variant {variant!r}; expected one of {VARIANTS}")
     out = []
-    for f in frames:
+    for k, f in enumerate(frames):
         if "flip" in variant:
             f, _ = flip(f, np.zeros(2, np.float32), axis)
         if "dark" in variant:
-            f, _ = darken(f, None, DARK_FACTOR)
+            f, _ = darken(f, None, float(factors[k]) if factors is not None else float(np.mean(DARK_RANGE)))
         out.append(f)
     return np.stack(out) if out else frames
 
@@ -64,18 +79,19 @@ def variant_labels(labels: np.ndarray, variant: str) -> np.ndarray:
     return labels
 
 
-def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str,
-              variant: str, axis: int, indices=None) -> str:
+def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str, variant: str,
+              axis: int, indices=None, net: str = "vgg19", dark_range=DARK_RANGE) -> str:
     material = {"format": FORMAT_VERSION, "dataset": manifest_hash, "frames": int(n_frames),
                 "preprocess": preprocess, "weights": weights_identity, "variant": variant,
-                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": "vgg19.features",
+                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": net,
+                "dark_range": list(dark_range) if "dark" in variant else None,
                 "indices": None if indices is None else hashlib.sha256(np.asarray(indices, "<i8").tobytes()).hexdigest()}
     return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()[:20]
 
 
 @dataclass
 class FeatureSet:
-    """Cached features: ``arrays[variant]`` is (M, 512, 2, 6) float16 (memory-mapped), one row
+    """Cached features: ``arrays[variant]`` is (M, C, h, w) float16 (memory-mapped), one row
     per frame of ``index[variant]`` (sorted global frame indices; ``None`` = every frame)."""
 
     arrays: dict
@@ -110,33 +126,38 @@ class FeatureSet:
 
 
 @torch.inference_mode()
-def compute_features(frames_fn, indices, features, config, variant: str, axis: int,
-                     batch_size: int = 32, device="cpu", progress: bool = True) -> np.ndarray:
-    """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``."""
-    from tqdm import tqdm
+def compute_features(frames_fn, indices, features, config, variant: str, axis: int, batch_size: int = 32,
+                     device="cpu", progress: bool = True, factors=None, name: str = "backbone") -> np.ndarray:
+    """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``
+    (mixed precision on CUDA: the features are stored as float16 anyway)."""
+    from tqdm.auto import tqdm
 
     from .preprocess import preprocess_batch
     indices = np.asarray(indices, np.int64)
-    c, h, w = vgg_feature_shape(config.output_shape)
-    out = np.empty((len(indices), c, h, w), STORE_DTYPE)
+    device = torch.device(device)
+    out = np.empty((len(indices), *feature_shape(features, config.output_shape)), STORE_DTYPE)
     features = features.to(device).eval()
-    if torch.device(device).type == "cpu":   # ~30% faster convs on CPU, same numbers
+    if device.type == "cpu":   # ~30% faster convs on CPU, same numbers
         features = features.to(memory_format=torch.channels_last)
-    for start in tqdm(range(0, len(indices), batch_size), desc=f"VGG-19 features ({variant})",
+    for start in tqdm(range(0, len(indices), batch_size), desc=f"{name} features ({variant})",
                       disable=not progress, unit="batch", leave=False):
         rows = slice(start, start + batch_size)
-        x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant, axis), config).to(device)
-        if torch.device(device).type == "cpu":
+        part = None if factors is None else factors[rows]
+        x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant, axis, part), config)
+        x = x.to(device, non_blocking=True)
+        if device.type == "cpu":
             x = x.contiguous(memory_format=torch.channels_last)
-        out[rows] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
+        with torch.autocast("cuda", dtype=torch.float16, enabled=device.type == "cuda"):
+            out[rows] = features(x).float().cpu().numpy().astype(STORE_DTYPE)
     return out
 
 
 def cached_features(ds, features, config, weights_identity: str, variants=("original", "flip"),
                     cache_dir: str | os.PathLike | None = None, augment_indices=None, batch_size: int = 32,
-                    device="cpu", progress: bool = True, log=print) -> FeatureSet:
+                    device="cpu", progress: bool = True, log=print, net: str = "vgg19",
+                    dark_range=DARK_RANGE) -> FeatureSet:
     """Features of dataset ``ds`` for each variant: read from the cache, or computed with
-    ``features`` (the frozen conv stack) and saved (atomic, no pickle).
+    ``features`` (the frozen conv stack of backbone ``net``) and saved (atomic, no pickle).
 
     ``original`` always covers every frame (training and validation read it); the augmented
     variants cover ``augment_indices`` (the training frames; default every frame), so
@@ -147,37 +168,47 @@ def cached_features(ds, features, config, weights_identity: str, variants=("orig
         cache_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise FeatureCacheError(f"{cache_dir}: feature cache folder cannot be created ({exc.strerror or exc})") from None
-    axis = lateral_axis(dataset_view(ds.manifest))
-    mhash, pre = dataset_hash(ds.manifest), config.to_dict()
     subset = None if augment_indices is None else np.unique(np.asarray(augment_indices, np.int64))
     if subset is not None and len(subset) and (subset[0] < 0 or subset[-1] >= len(ds)):
         raise FeatureCacheError(f"augment_indices must lie in 0..{len(ds) - 1}")
-    arrays, index, paths, hits, seconds = {}, {}, {}, {}, 0.0
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise FeatureCacheError(f"unknown feature variant {unknown[0]!r}; expected one of {VARIANTS}")
+    fs = FeatureSet({}, {}, {}, {}, 0.0, {"dataset_hash": dataset_hash(ds.manifest), "weights": weights_identity})
     for variant in variants:
-        if variant not in VARIANTS:
-            raise FeatureCacheError(f"unknown feature variant {variant!r}; expected one of {VARIANTS}")
         idx = None if variant == "original" else subset
-        frames = np.arange(len(ds)) if idx is None else idx
-        key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis, idx)
-        path = cache_dir / f"vgg19-{variant}-{key}.npy"
-        arr = _read(path, (len(frames), *vgg_feature_shape(config.output_shape)), log)
-        hits[variant] = arr is not None
-        if arr is None:
-            t0 = time.perf_counter()
-            data = compute_features(ds.frames_at, frames, features, config, variant, axis,
-                                    batch_size, device, progress)
-            seconds += time.perf_counter() - t0
-            atomic_save_npy(path, data)
-            atomic_write_json(path.with_suffix(".json"), {
-                "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant,
-                "rows": len(frames), "subset": idx is not None, "preprocess": pre, "weights": weights_identity,
-                "shape": list(data.shape), "dtype": np.dtype(STORE_DTYPE).name, "seconds": seconds})
-            arr = np.load(path, mmap_mode="r", allow_pickle=False)
-        arrays[variant], index[variant], paths[variant] = arr, idx, path
-    fs = FeatureSet(arrays, index, paths, hits, seconds, {"dataset_hash": mhash, "weights": weights_identity})
+        t0 = time.perf_counter()
+        arr, path, hit = _variant(ds, features, config, weights_identity, variant, idx, cache_dir, batch_size,
+                                  device, progress, log, net, dark_range)
+        fs.seconds += 0.0 if hit else time.perf_counter() - t0
+        fs.arrays[variant], fs.index[variant], fs.paths[variant], fs.hits[variant] = arr, idx, path, hit
     if log:
         log(fs.report())
     return fs
+
+
+def _variant(ds, features, config, weights_identity, variant, idx, cache_dir: Path, batch_size, device, progress,
+             log, net, dark_range):
+    """(array, path, hit) of one variant: read from the cache or computed and written."""
+    axis = lateral_axis(dataset_view(ds.manifest))
+    mhash, pre = dataset_hash(ds.manifest), config.to_dict()
+    frames = np.arange(len(ds)) if idx is None else idx
+    key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis, idx, net, dark_range)
+    path = cache_dir / f"{net}-{variant}-{key}.npy"
+    arr = _read(path, (len(frames), *feature_shape(features, config.output_shape)), log)
+    if arr is not None:
+        return arr, path, True
+    factors = dark_factors(frames, dark_range) if "dark" in variant else None
+    t0 = time.perf_counter()
+    data = compute_features(ds.frames_at, frames, features, config, variant, axis, batch_size, device, progress,
+                            factors, net)
+    atomic_save_npy(path, data)
+    atomic_write_json(path.with_suffix(".json"), {
+        "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant, "net": net,
+        "rows": len(frames), "subset": idx is not None, "preprocess": pre, "weights": weights_identity,
+        "dark_range": list(dark_range), "shape": list(data.shape), "dtype": np.dtype(STORE_DTYPE).name,
+        "seconds": time.perf_counter() - t0})
+    return np.load(path, mmap_mode="r", allow_pickle=False), path, False
 
 
 def _read(path: Path, expected: tuple, log) -> np.ndarray | None:

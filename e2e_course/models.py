@@ -1,6 +1,8 @@
-"""The two networks the paper compares (notebook 03): PilotNet from scratch and VGG-19 transfer.
+"""The networks (notebook 03): PilotNet from scratch against transfer models, a frozen
+ImageNet backbone with a new head: VGG-19 (the paper's) and EfficientNet-Lite0 (its weights
+install with pip, so transfer works offline).
 
-Both take the pre-processed input (3, 66, 200) and predict 2 numbers, steering/100 and
+All take the pre-processed input (3, 66, 200) and predict 2 numbers, steering/100 and
 throttle/60 (see :meth:`e2e_course.Controls.normalized`).
 """
 from __future__ import annotations
@@ -10,7 +12,10 @@ from torch import nn
 
 from .errors import CourseError
 
-MODEL_KINDS = ("pilotnet", "vgg19")
+MODEL_KINDS = ("pilotnet", "vgg19", "efficientnet_lite0")
+TRANSFER_KINDS = ("vgg19", "efficientnet_lite0")
+# How the course names them in figures and tables (notebook 03).
+DISPLAY_NAMES = {"pilotnet": "PilotNet", "vgg19": "VGG-19", "efficientnet_lite0": "EfficientNet-Lite0"}
 INPUT_SHAPE = (3, 66, 200)
 ACTIVATIONS = {"relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
 
@@ -86,8 +91,8 @@ def vgg_feature_shape(input_shape=INPUT_SHAPE) -> tuple[int, int, int]:
     return 512, h, w
 
 
-class VGG19Head(nn.Module):
-    """The new fully connected head trained on frozen VGG-19 features."""
+class TransferHead(nn.Module):
+    """The new fully connected head trained on a frozen backbone's features."""
 
     def __init__(self, in_features: int, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu"):
         super().__init__()
@@ -101,25 +106,35 @@ class VGG19Head(nn.Module):
         return self.net(f)
 
 
-class VGG19Transfer(nn.Module):
-    """VGG-19 convolution layers, frozen, plus a new head with 2 outputs (paper section III).
+def backbone(name: str) -> nn.Module:
+    """A pretrained-architecture conv stack, without weights (:mod:`e2e_course.weights` loads them)."""
+    if name == "vgg19":
+        return vgg19_features()
+    if name == "efficientnet_lite0":
+        from .backbones import EfficientNetLite0Features
+        return EfficientNetLite0Features()
+    raise ModelError(f"unknown backbone {name!r}; expected one of {', '.join(TRANSFER_KINDS)}")
 
-    torchvision's ``avgpool`` and 1000-class classifier are dropped: at 66x200 the conv
-    stack gives 512x2x6 features, which the head reads directly. The input pipeline is
-    RGB with ImageNet mean/std (``colour="rgb_imagenet"`` in the pre-processing config),
-    because that is what the ImageNet filters were trained on; notebook 03 explains the choice.
-    ImageNet weights are loaded by :mod:`e2e_course.weights`, not here.
+
+class TransferModel(nn.Module):
+    """A frozen conv backbone plus a new head with 2 outputs (paper section III; notebook 03).
+
+    The backbone's classifier is dropped: at 66x200 VGG-19 gives 512x2x6 features and
+    EfficientNet-Lite0 320x3x7, which the head reads directly. The backbone stays frozen and in
+    inference mode (BatchNorm keeps its ImageNet statistics) even when the model trains.
     """
 
-    def __init__(self, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu",
+    def __init__(self, backbone_name: str, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu",
                  input_shape=INPUT_SHAPE):
         super().__init__()
         self.config = {"hidden": [int(h) for h in hidden], "dropout": float(dropout),
                        "activation": activation, "input_shape": list(input_shape)}
-        self.features = vgg19_features()
+        self.kind = backbone_name
+        self.features = backbone(backbone_name)
         self.freeze_features()
-        c, h, w = vgg_feature_shape(input_shape)
-        self.head = VGG19Head(c * h * w, hidden, dropout, activation)
+        self.feature_shape = feature_shape(self.features, input_shape)
+        c, h, w = self.feature_shape
+        self.head = TransferHead(c * h * w, hidden, dropout, activation)
 
     def freeze_features(self) -> None:
         for p in self.features.parameters():
@@ -134,9 +149,36 @@ class VGG19Transfer(nn.Module):
         return self.head(self.features(x))
 
 
+class VGG19Transfer(TransferModel):
+    """VGG-19's 16 conv layers, frozen, and a new head: the paper's transfer model. Its input is
+    RGB with ImageNet mean/std (``colour="rgb_imagenet"``), what its filters were trained on."""
+
+    def __init__(self, **kw):
+        super().__init__("vgg19", **kw)
+
+
+class EfficientNetTransfer(TransferModel):
+    """EfficientNet-Lite0's conv stack (ImageNet weights from a pip package, so it works offline),
+    frozen, and the same head: the course's second transfer model. Input: RGB, (x - 127) / 128."""
+
+    def __init__(self, **kw):
+        super().__init__("efficientnet_lite0", **kw)
+
+
+@torch.no_grad()
+def feature_shape(features: nn.Module, input_shape=INPUT_SHAPE) -> tuple[int, int, int]:
+    """Shape of a backbone's output for one input of ``input_shape`` (one forward pass of zeros)."""
+    h, w = input_shape[1], input_shape[2]
+    if h < 32 or w < 32:
+        raise ModelError(f"input {tuple(input_shape)} is too small for a backbone with 5 stride-2 stages")
+    device = next(features.parameters()).device
+    out = features.eval()(torch.zeros(1, *input_shape, device=device))
+    return tuple(int(v) for v in out.shape[1:])
+
+
 def build_model(kind: str, **cfg) -> nn.Module:
-    """``build_model("pilotnet", activation="relu")`` or ``build_model("vgg19", hidden=(256, 64))``."""
-    classes = {"pilotnet": PilotNet, "vgg19": VGG19Transfer}
+    """``build_model("pilotnet", activation="relu")`` or ``build_model("efficientnet_lite0", hidden=(256, 64))``."""
+    classes = {"pilotnet": PilotNet, "vgg19": VGG19Transfer, "efficientnet_lite0": EfficientNetTransfer}
     if kind not in classes:
         raise ModelError(f"unknown model kind {kind!r}; expected one of {', '.join(MODEL_KINDS)}")
     if "input_shape" in cfg:
@@ -150,9 +192,15 @@ def build_model(kind: str, **cfg) -> nn.Module:
 def model_kind(model: nn.Module) -> str:
     if isinstance(model, PilotNet):
         return "pilotnet"
-    if isinstance(model, VGG19Transfer):
-        return "vgg19"
+    if isinstance(model, TransferModel):
+        return model.kind
     raise ModelError(f"{type(model).__name__} is not a course model")
+
+
+def is_transfer(kind_or_model) -> bool:
+    """True for a model (or kind) with a frozen pretrained backbone and a trained head."""
+    kind = kind_or_model if isinstance(kind_or_model, str) else model_kind(kind_or_model)
+    return kind in TRANSFER_KINDS
 
 
 def count_parameters(model: nn.Module) -> tuple[int, int]:

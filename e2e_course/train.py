@@ -36,6 +36,7 @@ from .checkpoint import (
     check_compatible,
     dataset_hash,
     load_checkpoint,
+    load_trained_state,
     make_meta,
     save_checkpoint,
 )
@@ -45,12 +46,12 @@ from .dataset import DrivingDataset, dataset_view, open_dataset
 from .device import pick_device
 from .errors import CourseError
 from .files import atomic_write_bytes, atomic_write_json
-from .models import build_model, count_parameters
+from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
 from .preprocess import config_for_dataset
 from .presets import get_preset
 
-# The colour pipeline per model (notebook 03 explains the choice for VGG-19).
-DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet"}
+# The colour pipeline per model (notebook 03 explains the choice for the transfer models).
+DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet", "efficientnet_lite0": "rgb"}
 HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_rmse_steering", "val_rmse_throttle",
                   "train_seconds", "val_seconds", "images_per_s", "wall_seconds")
 
@@ -82,8 +83,8 @@ class TrainConfig:
     balance: BalanceConfig | None = BalanceConfig()
     augment: Augmenter | None = None      # None: flip and darken along the dataset view's axis
     feature_cache: bool = True            # transfer models: train the head on cached features
-    variants: tuple = ("original", "flip")
-    weights: str | None = None            # VGG-19 ImageNet file (default: torchvision's cache)
+    variants: tuple = ("original", "flip", "dark", "flip_dark")   # the Augmenter's flip and darken
+    weights: str | None = None            # a backbone weights file (default: torchvision's cache / the package)
     allow_random_init: bool = False
     num_workers: int = 0
     device: str | None = None             # None or "auto": CUDA, then Apple's mps, then CPU
@@ -137,14 +138,30 @@ def build_model_for(config: TrainConfig, log=print):
     torch.manual_seed(config.seed)
     model = build_model(config.model, **config.model_config)
     weights_info = None
-    if config.model == "vgg19":
-        from .weights import load_vgg19_weights
-        weights_info = load_vgg19_weights(model, config.weights, allow_random_init=config.allow_random_init,
-                                          seed=config.seed)
+    if is_transfer(model):
+        from .weights import load_backbone_weights
+        weights_info = load_backbone_weights(model, config.weights, allow_random_init=config.allow_random_init,
+                                             seed=config.seed)
         if not weights_info.pretrained and log:
-            log("WARNING: VGG-19 conv layers are RANDOM (no ImageNet weights; allow_random_init=True). "
-                "This run tests the code path, not transfer learning.")
+            log(f"WARNING: {DISPLAY_NAMES[config.model]} conv layers are RANDOM FILTERS (no ImageNet weights; "
+                "allow_random_init=True). This run tests the code path, not transfer learning.")
     return model, weights_info
+
+
+def preprocess_for(kind: str, ds, colour: str | None = None):
+    """The pre-processing a model gets: the view's crop, then its colour pipeline (YUV for PilotNet,
+    what the ImageNet filters were trained on for a transfer model)."""
+    pre = config_for_dataset(ds, colour=colour or DEFAULT_COLOUR.get(kind, "yuv"))
+    if kind == "efficientnet_lite0" and colour is None:
+        from .backbones import MEAN_RGB, STD_RGB
+        pre = replace(pre, mean=MEAN_RGB, std=STD_RGB)
+    return pre
+
+
+def augmentations(aug: Augmenter, cached: bool) -> dict:
+    """What a model saw, as the report and the checkpoint record it."""
+    return {"flip": aug.p_flip, "dark": aug.p_darken, "dark_range": list(aug.darken_range), "shift": aug.p_shift,
+            "shadow": aug.p_shadow, "how": "cached feature variants" if cached else "on the fly"}
 
 
 # -- 4. batches ------------------------------------------------------------------------------------------
@@ -217,8 +234,12 @@ def feature_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainC
                    cache_dir, progress, log) -> Inputs:
     """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
     from .features import cached_features
+    if augmenter.p_shift > 0 or augmenter.p_shadow > 0:
+        raise TrainError("cached features cover flip and darkening only; set feature_cache=False to train a "
+                         "transfer model with shift or shadow augmentation")
     fs = cached_features(ds, model.features, pre, weights_info.identity, config.variants, cache_dir,
-                         augment_indices=train_idx, device=device, progress=progress, log=log)
+                         augment_indices=train_idx, device=device, progress=progress, log=log, net=config.model,
+                         dark_range=augmenter.darken_range)
     labels = (ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
     train_b = FeatureBatches(fs, labels, train_idx, variant_probabilities(config.variants, augmenter),
                              config.batch_size, config.seed, device)
@@ -294,8 +315,8 @@ def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=pri
     raw = ckpt.get("train_state")
     if not isinstance(raw, dict) or "optimizer" not in raw:
         raise CheckpointError(f"{last_path}: no train_state (optimizer, history) to resume from")
+    load_trained_state(model, ckpt["state_dict"], last_path)
     try:
-        model.load_state_dict(ckpt["state_dict"])
         optimizer.load_state_dict(raw["optimizer"])
     except (RuntimeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"{last_path}: cannot resume ({str(exc).splitlines()[0]})") from None
@@ -371,7 +392,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
     if (run_dir / "last.pt").exists() and not resume:
         raise TrainError(f"{run_dir}: already holds a run (last.pt); pass --resume to continue it "
                          "or choose another --out")
-    pre = config_for_dataset(ds, colour=cfg.colour or DEFAULT_COLOUR.get(cfg.model, "yuv"))
+    pre = preprocess_for(cfg.model, ds, cfg.colour)
     mhash = dataset_hash(ds.manifest)
     train_idx, val_idx, _ = prepare_indices(ds, cfg)
     aug = cfg.augment or Augmenter.for_view(dataset_view(ds.manifest))
@@ -379,17 +400,20 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
     model.to(device)
     run_dir.mkdir(parents=True, exist_ok=True)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
+    cached = is_transfer(cfg.model) and cfg.feature_cache
     common = dict(weights=weights_info.identity if weights_info else None, preset=cfg.preset,
                   weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
+                  backbone_weights=weights_info.to_dict() if weights_info else None,
                   frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"),
-                  view=dataset_view(ds.manifest), train_config=cfg.to_dict())
+                  view=dataset_view(ds.manifest), train_config=cfg.to_dict(), augmentations=augmentations(aug, cached),
+                  capture=ds.manifest.get("settings", {}).get("capture"))
     state = TrainState()
     if resume and (run_dir / "last.pt").exists():
         state = resume_state(run_dir / "last.pt", model, opt, {"model_kind": cfg.model, "preprocess": pre.to_dict(),
                                                                 "dataset_hash": mhash, **common}, log)
     elif resume and log:
         log(f"{run_dir}: nothing to resume (no last.pt); starting a new run")
-    if cfg.model == "vgg19" and cfg.feature_cache:
+    if cached:
         inputs = feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
                                 progress, log)
     else:
@@ -400,7 +424,8 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
             "train_frames": int(len(train_idx)), "val_frames": int(len(val_idx)), "trainable_params": trainable,
             "frozen_params": frozen, "weights": weights_info.to_dict() if weights_info else None,
             "feature_cache": inputs.cache_report, "feature_seconds": inputs.feature_seconds,
-            "augmenter": asdict(aug), "variants": list(cfg.variants) if inputs.cache_report else None}
+            "augmenter": asdict(aug), "augmentations": common["augmentations"],
+            "variants": list(cfg.variants) if inputs.cache_report else None}
     if log:
         log(f"{cfg.model}: {trainable:,} trainable + {frozen:,} frozen parameters | {len(train_idx)} train / "
             f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {device}")

@@ -109,7 +109,7 @@ def test_vgg19_head_on_cached_features(tmp_path, monkeypatch):
     assert r.stopped == "completed" and r.frozen_params == 20_024_384 and r.feature_seconds > 0
     assert r.info["preprocess"]["colour"] == "rgb_imagenet" and r.info["weights"]["source"] == "random-init"
     model, meta = load_model(r.best_checkpoint)
-    assert meta["weights"] == "random-init:seed=0" and meta["weights_pretrained"] is False
+    assert meta["weights"] == "vgg19:random-init:seed=0" and meta["weights_pretrained"] is False
     # the frozen conv layers are exactly the initial ones after training
     ref = vgg19_features()
     random_init(ref, seed=0)

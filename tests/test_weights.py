@@ -3,7 +3,7 @@ import urllib.error
 import pytest
 import torch
 
-from e2e_course import cli, weights
+from e2e_course import cli
 from e2e_course.models import vgg19_features
 from e2e_course.weights import (
     RandomInitWarning,
@@ -45,7 +45,7 @@ def test_load_from_torchvision_cache(torch_home, imagenet_like):
     features = vgg19_features()
     info = load_vgg19_weights(features)
     assert info.source == "torchvision-cache" and info.pretrained and info.path == str(path)
-    assert info.identity.startswith("torchvision-cache:sha256:")
+    assert info.identity.startswith("vgg19:sha256:")
     assert _equal(features, imagenet_like)
 
 
@@ -85,14 +85,14 @@ def test_missing_weights_fail_unless_random_init_is_asked_for(torch_home):
         info = load_vgg19_weights(a, allow_random_init=True, seed=3)
     with pytest.warns(RandomInitWarning):
         load_vgg19_weights(b, allow_random_init=True, seed=3)
-    assert info.identity == "random-init:seed=3" and not info.pretrained
+    assert info.identity == "vgg19:random-init:seed=3" and not info.pretrained
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
 
 
 def test_fetch_without_network_is_a_clear_error(tmp_path, torch_home, monkeypatch, capsys):
     def offline(*a, **k):
         raise urllib.error.URLError("Name or service not known")
-    monkeypatch.setattr(weights.urllib.request, "urlopen", offline)
+    monkeypatch.setattr(torch.hub, "urlopen", offline)
     with pytest.raises(WeightsMissing, match="cannot download .*vgg19-dcbb9e9d.pth .*no network"):
         fetch_weights()
     assert not cache_path().exists()
@@ -100,12 +100,16 @@ def test_fetch_without_network_is_a_clear_error(tmp_path, torch_home, monkeypatc
     assert "fetch-weights: error: cannot download" in capsys.readouterr().err
 
 
-def test_fetch_checks_the_hash(tmp_path, monkeypatch):
+def test_fetch_checks_the_hash_through_torch_hub(tmp_path, monkeypatch):
+    import email.message
     import io
 
     class Response(io.BytesIO):
-        headers = {"Content-Length": "5"}
-    monkeypatch.setattr(weights.urllib.request, "urlopen", lambda *a, **k: Response(b"hello"))
-    with pytest.raises(WeightsError, match="sha256 does not start with dcbb9e9d"):
+        def info(self):
+            m = email.message.Message()
+            m["Content-Length"] = "5"
+            return m
+    monkeypatch.setattr(torch.hub, "urlopen", lambda *a, **k: Response(b"hello"))
+    with pytest.raises(WeightsError, match="invalid hash value.*nothing was kept"):
         fetch_weights(tmp_path / "w.pth", progress=False)
     assert list(tmp_path.iterdir()) == []
