@@ -83,7 +83,7 @@ def split_by_frame(ds, val_fraction: float | None = None, ratio=PAPER_RATIO, see
 def _where(ds, i: int) -> str:
     try:
         shard, j = ds.locate(int(i))
-        return f"{Path(ds.root) / 'shards' / shard.name}.*.npy index {j} (frame {i})"
+        return f"{Path(shard.root) / 'shards' / shard.name}.*.npy index {j} (frame {i})"
     except (AttributeError, IndexError):
         return f"frame {i}"
 
@@ -109,7 +109,7 @@ class FrameDataset(Dataset):
 
     def __init__(self, data, indices=None, config: PreprocessConfig | None = None, augment=None, seed: int = 0):
         ds = data if isinstance(data, DrivingDataset) else open_dataset(data)
-        self.root = Path(ds.root)
+        self.root, self.roots = Path(ds.root), list(ds.roots)
         self._ds = ds
         self.indices = np.arange(len(ds)) if indices is None else np.asarray(indices, np.int64).ravel()
         if len(self.indices) == 0:
@@ -133,7 +133,7 @@ class FrameDataset(Dataset):
     @property
     def ds(self) -> DrivingDataset:
         if self._ds is None:
-            self._ds = open_dataset(self.root)
+            self._ds = open_dataset(self.roots)
         return self._ds
 
     def _generator(self) -> np.random.Generator:

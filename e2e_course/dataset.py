@@ -82,22 +82,34 @@ class Shard:
     frames: np.ndarray      # (n, H, W, 3) uint8, memory-mapped
     controls: np.ndarray    # (n, 2) float32, [steering, throttle] labels in paper units
     meta: np.ndarray        # (n,) META_DTYPE
+    root: Path = Path(".")  # the dataset folder it belongs to
 
 
 class DrivingDataset:
     """A recorded dataset: ``len(ds)`` frames, ``ds.frame(i)``, ``ds.controls``, ``ds.meta``.
 
+    ``root`` is a dataset folder or a list of them, read as one dataset (their frame shape,
+    backend and view must agree; episode numbers are offset so episodes stay distinct).
     ``controls`` and ``meta`` are concatenated in memory (a few MB at paper scale); frames
     stay memory-mapped per shard and are fetched with :meth:`frame` / :meth:`frames_at`.
     """
 
-    def __init__(self, root: str | os.PathLike, mmap: bool = True):
-        self.root = Path(root)
-        self.manifest = read_manifest(self.root)
+    def __init__(self, root, mmap: bool = True):
+        self.roots = [Path(r) for r in (root if isinstance(root, (list, tuple)) else [root])]
+        if not self.roots:
+            raise DatasetError("no dataset folder given")
+        manifests = [read_manifest(r) for r in self.roots]
+        self.root = self.roots[0]
+        self.manifest = manifests[0] if len(manifests) == 1 else merge_manifests(self.roots, manifests)
         self.frame_shape = tuple(self.manifest["frame_shape"])
         self.shards: list[Shard] = []
-        for entry in self.manifest["shards"]:
-            self.shards.append(self._open_shard(entry, mmap))
+        offset = 0
+        for root, manifest in zip(self.roots, manifests):
+            shards = [self._open_shard(root, entry, mmap) for entry in manifest["shards"]]
+            for shard in shards:
+                shard.meta["episode"] += offset
+            offset += 1 + max((e["episode"] for e in manifest["episodes"]), default=-1)
+            self.shards += shards
         sizes = [len(s.controls) for s in self.shards]
         self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.controls = (np.concatenate([s.controls for s in self.shards]) if self.shards
@@ -105,9 +117,9 @@ class DrivingDataset:
         self.meta = (np.concatenate([s.meta for s in self.shards]) if self.shards
                      else np.zeros(0, META_DTYPE))
 
-    def _open_shard(self, entry: dict, mmap: bool) -> Shard:
+    def _open_shard(self, root: Path, entry: dict, mmap: bool) -> Shard:
         name, n = entry["name"], int(entry["frames"])
-        paths = shard_paths(self.root, name)
+        paths = shard_paths(root, name)
         frames = _load(paths["frames"], mmap)
         controls = _load(paths["controls"], False)
         meta = _load(paths["meta"], False)
@@ -126,7 +138,7 @@ class DrivingDataset:
             i = int(np.flatnonzero(bad)[0])
             raise DatasetError(f"{paths['controls']}: index {i}: label {controls[i].tolist()} is NaN or out of "
                                "range (steering -100..100, throttle -60..60)")
-        return Shard(name, frames, controls, meta)
+        return Shard(name, frames, controls, meta, root)
 
     def __len__(self) -> int:
         return int(self._starts[-1])
@@ -160,9 +172,49 @@ class DrivingDataset:
         return self.meta["episode"]
 
 
-def open_dataset(root: str | os.PathLike, mmap: bool = True) -> DrivingDataset:
-    """Open and validate a dataset folder; raises :class:`DatasetError` naming the bad file."""
-    return DrivingDataset(root, mmap=mmap)
+def open_dataset(root, mmap: bool = True) -> DrivingDataset:
+    """Open and validate a dataset folder (or a list of folders read as one, globs expanded);
+    raises :class:`DatasetError` naming the bad file."""
+    return DrivingDataset(expand_folders(root), mmap=mmap)
+
+
+def expand_folders(root) -> list:
+    """Folders named by ``root``: one path, a list, or glob patterns (``runs/*/data``), in order."""
+    import glob
+    items = root if isinstance(root, (list, tuple)) else [root]
+    out = []
+    for item in items:
+        text = str(item)
+        matches = sorted(glob.glob(text)) if any(c in text for c in "*?[") else [text]
+        if not matches:
+            raise DatasetError(f"{text}: no dataset folder matches this pattern")
+        out += [Path(m) for m in matches]
+    return out
+
+
+def merge_manifests(roots: list, manifests: list) -> dict:
+    """One manifest for several dataset folders; they must agree on frame shape, backend and view."""
+    first = manifests[0]
+    for root, m in zip(roots[1:], manifests[1:]):
+        for what, get in (("frame_shape", lambda x: list(x["frame_shape"])), ("backend", lambda x: x["backend"]),
+                          ("view", dataset_view), ("schema_version", lambda x: x["schema_version"])):
+            if get(m) != get(first):
+                raise DatasetError(f"{root} cannot be read with {roots[0]}: {what} {get(m)!r} differs from "
+                                   f"{get(first)!r}; datasets of different {what} do not mix")
+    merged = {k: first[k] for k in ("schema_version", "backend", "frame_shape", "frame_dtype", "fps") if k in first}
+    merged["settings"] = {"view": dataset_view(first), "parts": [str(r) for r in roots]}
+    merged["parts"] = [{"root": str(r), "manifest": {k: v for k, v in m.items() if k not in ("created", "updated")}}
+                       for r, m in zip(roots, manifests)]
+    merged["shards"] = [s for m in manifests for s in m["shards"]]
+    merged["episodes"] = [e for m in manifests for e in m["episodes"]]
+    merged["seeds"] = [s for m in manifests for s in m["seeds"]]
+    merged["counts"] = {"frames": sum(m["counts"]["frames"] for m in manifests), "per_strategy": {}}
+    for m in manifests:
+        for k, n in m["counts"]["per_strategy"].items():
+            merged["counts"]["per_strategy"][k] = merged["counts"]["per_strategy"].get(k, 0) + n
+    merged["collisions"] = sum(m.get("collisions", 0) for m in manifests)
+    merged["unintended_lane_departures"] = sum(m.get("unintended_lane_departures", 0) for m in manifests)
+    return merged
 
 
 def dataset_view(manifest: dict) -> str:

@@ -8,7 +8,9 @@ from .common import add_preset, add_progress
 def add_arguments(p) -> None:
     p.description += (" Writes RUN_DIR/best.pt, last.pt, history.json and history.csv; --resume continues "
                       "an interrupted run.")
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (from `e2e-course collect`)")
+    p.add_argument("--data", required=True, metavar="DIR", action="append",
+                   help="dataset folder (from `e2e-course collect`); repeat it, or use a glob such as "
+                        "'runs/*/data', to train on several folders as one dataset")
     p.add_argument("--model", required=True, choices=MODEL_KINDS)
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder for checkpoints and history")
     add_preset(p)
