@@ -225,12 +225,41 @@ class CourseEnv(gym.Env):
         heading_error = (v.heading - lane.heading_at(s) + np.pi) % (2 * np.pi) - np.pi
         width = lane.width_at(s)
         front = self._front_vehicle(index, lane, s)
+        out_of_lane = bool(abs(lateral) > (width + v.WIDTH) / 2 or not v.on_road)
         return {"time": float(self.sim.time), "speed": float(v.speed), "distance": self.distance,
                 "lateral_offset": float(lateral), "heading_error": float(heading_error),
                 "lane_index": int(index[2]), "lane_width": float(width), "collided": bool(v.crashed),
-                "out_of_lane": bool(abs(lateral) > (width + v.WIDTH) / 2 or not v.on_road),
+                "out_of_lane": out_of_lane, "failure_kind": self._failure_kind(v, lateral, out_of_lane),
                 "front_gap": None if front is None else front[0], "front_speed": None if front is None else front[1],
-                "curvature": float(lane.direction / lane.radius) if hasattr(lane, "radius") else 0.0}
+                "curvature": self._curvature_ahead(index, s, v.speed)}
+
+    def _failure_kind(self, v, lateral: float, out_of_lane: bool) -> str | None:
+        """What went wrong this step: a collision (rear-end, hit from behind, side) or leaving
+        the lane over its left or right edge."""
+        if v.crashed:
+            others = [o for o in self.sim.road.vehicles if o is not v]
+            if not others:
+                return "collision"
+            o = min(others, key=lambda o: np.linalg.norm(o.position - v.position))
+            d = o.position - v.position
+            ahead = d[0] * np.cos(v.heading) + d[1] * np.sin(v.heading)
+            across = -d[0] * np.sin(v.heading) + d[1] * np.cos(v.heading)
+            if abs(across) < 0.75 * (v.WIDTH + o.WIDTH) / 2:
+                return "rear-end" if ahead > 0 else "hit from behind"
+            return "side collision"
+        if out_of_lane:
+            return "right edge" if lateral > 0 else "left edge"
+        return None
+
+    def _curvature_ahead(self, index, s: float, speed: float, preview_s: float = 0.4) -> float:
+        """1/m (+ = turning right) of the assigned lane ``preview_s`` ahead of the car: where the
+        expert's wheels will be when a steering change has taken effect."""
+        net = self.sim.road.network
+        if hasattr(net, "station"):
+            _, lane, _ = net.lane_at_station(net.station(index, s) + speed * preview_s, index[2])
+        else:
+            lane = net.get_lane(index)
+        return float(lane.direction / lane.radius) if hasattr(lane, "radius") else 0.0
 
     def _front_vehicle(self, index, lane, s, horizon: float = 150.0):
         """Gap (m, bumper to bumper) and speed of the nearest vehicle ahead in the assigned lane."""

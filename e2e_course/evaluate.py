@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from pathlib import Path
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -66,6 +67,7 @@ class EpisodeMetrics:
     fps: float
     latency_ms_p50: float
     latency_ms_p95: float
+    failure_kinds: list = field(default_factory=list)
 
 
 def episode_metrics(summary: EpisodeSummary, trace: dict[str, np.ndarray]) -> EpisodeMetrics:
@@ -82,7 +84,8 @@ def episode_metrics(summary: EpisodeSummary, trace: dict[str, np.ndarray]) -> Ep
         mean_abs_lateral_offset_m=float(np.abs(lat).mean()) if len(lat) else math.nan,
         mean_speed_mps=float(trace["speed"].mean()) if len(trace["speed"]) else math.nan,
         fps=summary.fps, latency_ms_p50=float(np.percentile(ms, 50)) if len(ms) else math.nan,
-        latency_ms_p95=float(np.percentile(ms, 95)) if len(ms) else math.nan)
+        latency_ms_p95=float(np.percentile(ms, 95)) if len(ms) else math.nan,
+        failure_kinds=list(summary.failure_kinds))
 
 
 def aggregate(episodes: list[EpisodeMetrics]) -> dict:
@@ -108,6 +111,7 @@ def aggregate(episodes: list[EpisodeMetrics]) -> dict:
         "collisions": int(sum(e.collisions for e in episodes)),
         "lane_departures": int(sum(e.lane_departures for e in episodes)),
         "driver_failures": int(sum(e.driver_failures for e in episodes)),
+        "failure_kinds": _count_kinds(episodes),
         "elapsed_s": float(elapsed),
         "distance_m": float(sum(e.distance_m for e in episodes)),
         "mean_abs_lateral_offset_m": wmean("mean_abs_lateral_offset_m"),
@@ -117,6 +121,63 @@ def aggregate(episodes: list[EpisodeMetrics]) -> dict:
         "model_latency_ms_p95": float(np.median(lat_p95)) if lat_p95 else math.nan,
         "per_episode": [asdict(e) for e in episodes],
     }
+
+
+def _count_kinds(episodes) -> dict:
+    kinds: dict = {}
+    for e in episodes:
+        for k in e.failure_kinds:
+            kinds[k] = kinds.get(k, 0) + 1
+    return dict(sorted(kinds.items()))
+
+
+class FailureGallery(Observer):
+    """Keeps the last ``seconds`` of frames and controls, and for each failure saves a strip of
+    ``frames`` of them (controls drawn, the failure's kind in the title) as a PNG under ``out``
+    (at most ``limit`` per gallery). ``saliency`` (frame -> RGB overlay) adds a second row with
+    the model's saliency map of the same frames (notebook 06)."""
+
+    def __init__(self, out, name: str, fps: float, seconds: float = 2.0, frames: int = 6, limit: int = 12,
+                 saliency=None):
+        from collections import deque
+        self.out, self.name, self.frames, self.limit, self.saliency = Path(out), name, frames, limit, saliency
+        self.recent = deque(maxlen=max(1, int(round(seconds * fps))))
+        self.saved: list[dict] = []
+        self.seed = None
+
+    def episode_start(self, summary, obs) -> None:
+        self.recent.clear()
+        self.seed = summary.seed
+
+    def step(self, obs, decision, next_obs) -> None:
+        self.recent.append((obs.frame, decision.controls))
+        s = next_obs.status
+        if (s.collided or s.out_of_lane) and len(self.saved) < self.limit:
+            kind = s.failure_kind or "failure"
+            path = self.out / f"{self.name}-seed{self.seed}-t{s.time:05.1f}.png"
+            save_strip(path, list(self.recent), self.frames, f"{self.name}: {kind} at {s.time:.1f} s (seed {self.seed})",
+                       self.saliency)
+            self.saved.append({"seed": self.seed, "time": s.time, "kind": kind, "image": path.name})
+
+
+def save_strip(path: Path, recent: list, n: int, title: str, saliency=None) -> Path:
+    """``n`` frames evenly spaced over ``recent`` [(frame, controls)], side by side, as one PNG."""
+    import cv2
+
+    from .files import atomic_write_bytes
+    from .video import overlay
+    picks = [recent[int(i)] for i in np.linspace(0, len(recent) - 1, min(n, len(recent)))]
+    rows = [np.concatenate([overlay(f, c.steering, c.throttle, 2) for f, c in picks], axis=1)]
+    if saliency is not None:
+        rows.append(np.concatenate([cv2.resize(saliency(f), None, fx=2, fy=2) for f, _ in picks], axis=1))
+    img = np.concatenate(rows, axis=0)
+    banner = np.full((22, img.shape[1], 3), 30, np.uint8)
+    cv2.putText(banner, title, (4, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    img = np.concatenate([banner, img], axis=0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, png = cv2.imencode(".png", img[..., ::-1])
+    atomic_write_bytes(path, lambda f: f.write(png.tobytes()))
+    return path
 
 
 def finite_json(obj):

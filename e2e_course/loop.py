@@ -28,6 +28,7 @@ class EpisodeSummary:
     driver_failures: int = 0           # e.g. a model that output NaN (it braked and stopped)
     interventions: int = 0             # a person took over (GTA V, where nothing else is known)
     failure_times: list = field(default_factory=list)   # simulated s of each failure
+    failure_kinds: list = field(default_factory=list)   # rear-end, side collision, left edge, ... of each
     ended_by: str = "duration"         # duration | failure | backend | driver | driver_failure | observer
     wall_seconds: float = 0.0
     driver_ms: list = field(default_factory=list)       # per-step decision latency
@@ -90,6 +91,7 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
                 if decision.failure:
                     summary.driver_failures += 1
                     summary.failure_times.append(obs.status.time)
+                    summary.failure_kinds.append("driver")
                     summary.ended_by = "driver_failure"
                 break
             next_obs = backend.step(decision.controls)
@@ -104,6 +106,8 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
                 summary.lane_departures += int(status.out_of_lane and not status.collided)
                 summary.interventions += int(status.intervention and not (status.collided or status.out_of_lane))
                 summary.failure_times.append(status.time)
+                summary.failure_kinds.append(status.failure_kind or ("intervention" if status.intervention
+                                                                     else "failure"))
             obs = next_obs
             if next_obs.done:
                 summary.ended_by = "backend"

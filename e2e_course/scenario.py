@@ -200,8 +200,8 @@ def course_plan(cycles: int = 5, lead_in: float = 300.0, curves: bool = True, ra
     left-right-left S-bend (heading back to where it was, so it stays within +-25 deg)."""
     cycle = list(COURSE_CYCLE)
     if s_bends:
-        r = 500.0
-        cycle = [("S", 100), ("L", r, 20), ("R", r, 40), ("L", r, 20), ("S", 100)] + cycle[1:]
+        r = 700.0
+        cycle = [("S", 80), ("L", r, 20), ("S", 40), ("R", r, 40), ("S", 40), ("L", r, 20), ("S", 80)] + cycle[1:]
     plan = [("S", lead_in)] + cycle * cycles
     if not curves:
         return [("S", sum(_piece_length(piece) for piece in plan))]

@@ -101,7 +101,7 @@ def test_same_seed_same_frames():
 def test_tight_curves_and_s_bends_stay_within_the_index_heading():
     plan = course_plan(cycles=1, radius_scale=0.5, s_bends=True)
     radii = [p[1] for p in plan if p[0] != "S"]
-    assert min(radii) == pytest.approx(250.0) and max(radii) == pytest.approx(450.0)
+    assert min(radii) == pytest.approx(300.0) and max(radii) == pytest.approx(450.0)
     heading = 0.0
     for p in plan:
         if p[0] != "S":

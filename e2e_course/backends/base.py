@@ -24,6 +24,7 @@ class DrivingStatus:
     collided: bool = False
     out_of_lane: bool = False               # "completely out of the lane" (see HighwayBackend)
     intervention: bool = False              # a person took over (GTA V: supervisor key or pad takeover)
+    failure_kind: str | None = None         # rear-end, hit from behind, side collision, left/right edge
     # expert-only helpers (highway-env): the car ahead in the reference lane and the road shape
     front_gap: float | None = None          # m bumper to bumper, None if nothing within range
     front_speed: float | None = None        # m/s
