@@ -67,10 +67,12 @@ def test_capture_sub_region_and_surroundings(display, window):
 
 
 def test_capture_errors_are_clear(display):
-    with ScreenCapture(region=(1000, 700, 100, 100), display=display) as cap:     # off the 1024x768 screen
-        with pytest.raises(CaptureError, match="could not grab region left=1000"):
-            cap.grab()
-    with pytest.raises(CaptureError, match="exactly one"):
+    with pytest.raises(CaptureError, match=r"region \(--region\) left=1000 top=700 width=100 height=100 reaches "
+                                           r"outside the screen \(1024x768 at \(0, 0\)\)"):
+        ScreenCapture(region=(1000, 700, 100, 100), display=display)             # off the 1024x768 screen
+    with pytest.raises(CaptureError, match=r"window 'Moved' left=-20 .* reaches outside the screen"):
+        ScreenCapture(window="Moved", locate=lambda title: (-20, 10, 320, 240), display=display)
+    with pytest.raises(CaptureError, match="give region=.*window=.*or both"):
         ScreenCapture()
     with pytest.raises(CaptureError, match="cannot open the screen"):
         ScreenCapture(region=(0, 0, 10, 10), display=":4093")
@@ -100,3 +102,51 @@ def test_gta_backend_over_a_real_screen(display, window):
     for f in frames:
         np.testing.assert_array_equal(f, expected)
     assert len(b.latencies_ms) == 3
+
+
+def locate_window(title):
+    """Stands in for the Win32 window search: the shown window's client area."""
+    return (*WINDOW_POS, *WINDOW_SIZE)
+
+
+def test_a_region_inside_the_window_grabs_the_window_pixels(display, window):
+    with ScreenCapture(region=(10, 20, 160, 120), window="Known", locate=locate_window, display=display) as cap:
+        assert cap.region == (WINDOW_POS[0] + 10, WINDOW_POS[1] + 20, 160, 120)
+        np.testing.assert_array_equal(cap.grab(), window[20:140, 10:170])
+    with pytest.raises(CaptureError, match=r"does not fit window 'Known': its client area is 320x240, smaller than "
+                                           r"the region needs \(400x300\)"):
+        ScreenCapture(region=(0, 0, 400, 300), window="Known", locate=locate_window, display=display)
+
+
+def test_recorded_capture_settings_drive_the_same_grab(display, window, tmp_path):
+    """record-human stores the grab; drive --backend gta grabs the same pixels at the same size from it."""
+    import cv2
+
+    from e2e_course.commands.drive import gta_backend
+    from e2e_course.dataset import open_dataset
+    from e2e_course.drivers.gamepad import GamepadDriver
+    from e2e_course.gta.fakes import ScriptedJoystick, pad_frame
+    from e2e_course.gta.gamepad import GamepadReader, PadMapping
+    from e2e_course.record_human import record_human
+
+    def reader(n):
+        js = ScriptedJoystick([pad_frame(0.2, rt=0.5)] * n + [pad_frame(buttons={6})])
+        return GamepadReader(PadMapping(), joystick=js, pump=js.advance)
+
+    cap = ScreenCapture(region=(10, 20, 160, 120), window="Known", locate=locate_window, display=display)
+    rec = GTABackend(capture=cap, resize=(80, 60), fps=30, wait_for_start=False)
+    record_human(rec, tmp_path / "g", driver=GamepadDriver(reader(3), say=None))
+    rec.close()
+    ds = open_dataset(tmp_path / "g")
+    capture = ds.manifest["settings"]["capture"]
+    assert capture == {"window": "Known", "region": [10, 20, 160, 120], "grabbed": [110, 70, 160, 120],
+                       "size": [160, 120], "resize": [80, 60], "fps": 30.0}
+    meta = {"capture": capture, "frame_shape": list(ds.frame_shape)}
+    args = type("Args", (), {"window": None, "region": None, "resize": None, "fps": None})()
+    game = gta_backend(args, meta, vpad=SafePad(MemoryVirtualPad(), watchdog=False), human=reader(50),
+                       wait_for_start=False, supervisor_key=None, display=display, locate=locate_window)
+    with game:
+        assert game.capture.region == (110, 70, 160, 120) and game.frame_shape == ds.frame_shape
+        expected = cv2.resize(window[20:140, 10:170], (80, 60), interpolation=cv2.INTER_AREA)
+        np.testing.assert_array_equal(game.observe().frame, expected)
+        np.testing.assert_array_equal(ds.frame(0), expected)

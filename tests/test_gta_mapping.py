@@ -262,12 +262,16 @@ def test_gamepad_test_calibration_and_live_view():
         frames += [(axes, set())] * 2                     # each step: one poll to settle, one snapshot
     frames += [(rest, set()), (rest, {9})]                # pause = button 9
     frames += [(rest, set()), (rest, set()), (rest, {8})]  # quit = button 8
+    for tag in (3, 4, 5):                                 # lane_center Y, recovery LB, braking RB
+        frames += [(rest, set()), (rest, {tag})]
     js = ScriptedJoystick(frames, name="Test pad")
     reader = GamepadReader(PadMapping(), joystick=js, pump=js.advance)
-    prompts = []
-    m = run_calibration(reader, confirm=prompts.append, sleep=lambda s: None, say=lambda s: None)
+    prompts, said = [], []
+    m = run_calibration(reader, confirm=prompts.append, sleep=lambda s: None, say=said.append)
     assert len(prompts) == 4 and "RIGHT" in prompts[0]
     assert (m.steering_axis, m.brake_axis, m.throttle_axis, m.pause_button, m.quit_button) == (0, 2, 5, 9, 8)
+    assert m.tag_buttons == {"lane_center": 3, "recovery": 4, "braking": 5} and m.api == "joystick"
+    assert "  braking = RB (button 5)" in said
     assert m.joystick_name == "Test pad"
     reader.mapping = m
     js.frames += [([0.5, 0.0, -1.0, 0.0, 0.0, 0.0], set()), ([0.0] * 6, {8})]

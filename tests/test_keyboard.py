@@ -224,3 +224,15 @@ def test_real_window_on_the_offscreen_video_driver(monkeypatch):
     finally:
         d.close()
     assert not pygame.display.get_init()
+
+
+def test_input_active_while_a_driving_key_is_held_or_tapped():
+    """What the supervised driver reads to hand control to the person (notebook 05)."""
+    d = KeyboardDriver(events=[[], [("down", "left")], [], [("up", "left")], [("down", "a"), ("up", "a")], [],
+                               [("down", "2")]], realtime=False)
+    d.reset(seed=0, backend=Backend())
+    active = []
+    for _ in range(7):
+        d.act(OBS)
+        active.append(d.input_active())
+    assert active == [False, True, True, False, True, False, False]     # a tag key is not driving

@@ -17,7 +17,13 @@ trigger moved past ``takeover_threshold``). The person then drives, relayed thro
 virtual pad, until they hand back (the same key or button again, or the pad's pause
 button). The step that ends with an intervention has ``status.intervention = True``
 (``extra["intervention_source"]`` says key, button or takeover); the loop counts it as a
-failure for the autonomy metric.
+failure for the autonomy metric. With ``supervise=False`` the backend leaves takeovers to
+the driver (:class:`~e2e_course.drivers.supervised.SupervisedDriver`, which records what the
+person does: ``e2e-course drive --record-takeovers``) and uses ``human`` only for the start
+prompt.
+
+:meth:`capture_settings` is what a recording stores in its manifest (``settings["capture"]``:
+window, region, resize, fps), so a model trained on it drives the game grabbed the same way.
 """
 from __future__ import annotations
 
@@ -37,6 +43,17 @@ START_MESSAGE = ("GTA V: drive onto the highway and get up to speed, then press 
                  "(Start) or Enter to begin")
 
 
+def check_resize(resize) -> tuple[int, int]:
+    """``(width, height)`` as positive ints; :class:`CaptureError` names ``--resize`` otherwise."""
+    try:
+        width, height = (int(v) for v in resize)
+    except (TypeError, ValueError):
+        raise CaptureError(f"resize (--resize) must be (width, height), got {resize!r}") from None
+    if width <= 0 or height <= 0:
+        raise CaptureError(f"resize (--resize) width and height must be positive, got {width}x{height}")
+    return width, height
+
+
 class GTABackend:
     """The game behind a screen region and a (virtual) pad; see the module docstring.
 
@@ -46,7 +63,9 @@ class GTABackend:
     takeovers, the start prompt and relaying). ``resize=(width, height)`` shrinks each
     grab (INTER_AREA) before it is stored or seen. ``fps`` paces the loop (the paper ran
     at 5-10 FPS). ``vpad`` given by name or as a bare VirtualPad is wrapped in a SafePad
-    that, on close, brakes for ``hold_on_close`` seconds before letting go.
+    that, on close, brakes for ``hold_on_close`` seconds before letting go. ``region`` with
+    ``window`` is a region inside the window's client area (``locate`` finds the window;
+    tests inject it).
     """
 
     name = "gta"
@@ -58,13 +77,14 @@ class GTABackend:
                  takeover_threshold: float = 0.3, stall_seconds: float = 0.5, brake_seconds: float | None = 3.0,
                  hold_on_close: float = 1.0,
                  wait_for_start: bool = True, prompt=input, display: str | None = None,
-                 capture_backend: str = "auto", clock=time.perf_counter, sleep=time.sleep):
+                 capture_backend: str = "auto", clock=time.perf_counter, sleep=time.sleep,
+                 supervise: bool = True, locate=None):
         self.fps = float(fps)
         if not self.fps > 0:
             raise ValueError(f"fps must be positive, got {fps!r}")
+        self.resize = None if resize is None else check_resize(resize)
         self.capture = capture if capture is not None else ScreenCapture(
-            region=region, window=window, backend=capture_backend, display=display)
-        self.resize = None if resize is None else (int(resize[0]), int(resize[1]))
+            region=region, window=window, backend=capture_backend, display=display, locate=locate)
         h, w, _ = self.capture.frame_shape
         self.frame_shape = (self.resize[1], self.resize[0], 3) if self.resize else (h, w, 3)
         if vpad is None or isinstance(vpad, SafePad):
@@ -73,8 +93,8 @@ class GTABackend:
             raw = vpad if isinstance(vpad, VirtualPad) else open_virtual_pad(vpad)
             self.pad = SafePad(raw, stall_seconds=stall_seconds, brake_seconds=brake_seconds,
                                hold_on_close=hold_on_close)
-        self.human = human
-        self.key = self._supervisor_key(supervisor_key)
+        self.human, self.supervise = human, supervise
+        self.key = self._supervisor_key(supervisor_key) if supervise else None
         self.takeover_threshold = takeover_threshold
         self.wait_for_start, self.prompt = wait_for_start, prompt
         self.clock, self.sleep = clock, sleep
@@ -101,6 +121,18 @@ class GTABackend:
     def driving(self) -> bool:
         return self.pad is not None
 
+    def capture_settings(self) -> dict:
+        """How the frames are grabbed, for the manifest: ``window`` (title or None), ``region``
+        (as asked: screen pixels, or relative to the window), ``grabbed`` (the screen region
+        grabbed), ``size`` ([width, height] grabbed), ``resize`` ([width, height] stored) and ``fps``."""
+        cap = self.capture
+        requested = getattr(cap, "requested_region", None)
+        grabbed = getattr(cap, "region", None)
+        h, w = cap.frame_shape[:2]
+        return {"window": getattr(cap, "window", None), "region": list(requested) if requested else None,
+                "grabbed": list(grabbed) if grabbed else None, "size": [int(w), int(h)],
+                "resize": list(self.resize) if self.resize else None, "fps": self.fps}
+
     # -- protocol -------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> Observation:
         """No reset in a game: park the virtual pad and wait until the person says go."""
@@ -119,7 +151,7 @@ class GTABackend:
             if self._captured_at is not None:
                 self.latencies_ms.append((self.clock() - self._captured_at) * 1000.0)
         intervention, source, done = False, None, False
-        if self.pad is not None and self.human is not None:
+        if self.pad is not None and self.human is not None and self.supervise:
             source, done, state = self._check_supervisor()
             if source is not None and not done:
                 intervention = True
@@ -152,7 +184,7 @@ class GTABackend:
                 raise
             raise CaptureError(f"screen capture failed: {exc}") from exc
         self._captured_at = self.clock()
-        if self.resize is not None:
+        if self.resize is not None and frame.shape[:2] != (self.resize[1], self.resize[0]):
             frame = cv2.resize(frame, self.resize, interpolation=cv2.INTER_AREA)
         status = DrivingStatus(time=self._captured_at - self._t0, speed=math.nan, distance=math.nan,
                                lateral_offset=None, heading_error=None, lane_index=None, lane_width=None,

@@ -1,4 +1,8 @@
-"""``e2e-course gamepad-test``: live axes and buttons of the Xbox pad, calibration, saved mapping (notebook 05)."""
+"""``e2e-course gamepad-test``: live axes and buttons of the Xbox pad, calibration, saved mapping (notebook 05).
+
+It says first which mapping reads the pad: SDL's GameController mapping (named sticks,
+triggers and buttons, the same on every OS) where SDL knows the pad, else the joystick axis
+table of this OS or the saved calibration."""
 from __future__ import annotations
 
 import sys
@@ -6,9 +10,11 @@ import time
 
 from ..gta.gamepad import (
     DEFAULT_PATH,
+    TAG_STRATEGIES,
     GamepadError,
     GamepadReader,
     PadMapping,
+    button_name,
     calibrate,
     list_joysticks,
 )
@@ -68,11 +74,19 @@ def run_calibration(reader: GamepadReader, confirm=input, sleep=time.sleep, say=
     mapping = calibrate(snaps["rest"], snaps["stick_right"], snaps["right_trigger"], snaps["left_trigger"], base)
     say("Press the pad button for PAUSE/RESUME (and hand-back)")
     pause = wait_button(reader, sleep)
-    say(f"  pause = button {pause}; now press the button for QUIT")
+    say(f"  pause = {button_name(pause)}; now press the button for QUIT")
     quit_ = wait_button(reader, sleep)
     if quit_ == pause:
-        raise GamepadError(f"pause and quit cannot be the same button ({pause})")
-    return PadMapping.from_dict({**mapping.to_dict(), "pause_button": pause, "quit_button": quit_})
+        raise GamepadError(f"pause and quit cannot be the same button ({button_name(pause)})")
+    say(f"  quit = {button_name(quit_)}")
+    tags = {}
+    for strategy in TAG_STRATEGIES:
+        say(f"Press the button that tags frames {strategy.upper()} (the game sees it too: pick one it leaves free)")
+        tags[strategy] = wait_button(reader, sleep)
+        say(f"  {strategy} = {button_name(tags[strategy])}")
+    # PadMapping refuses a button given two jobs, naming both settings
+    return PadMapping.from_dict({**mapping.to_dict(), "pause_button": pause, "quit_button": quit_,
+                                 "tag_buttons": tags, "api": reader.api}, source="calibration")
 
 
 def run(args) -> int:
@@ -83,28 +97,37 @@ def run(args) -> int:
         mapping = PadMapping.from_dict({**mapping.to_dict(), "joystick_index": args.index})
     if args.deadzone is not None:
         mapping = PadMapping.from_dict({**mapping.to_dict(), "deadzone": args.deadzone})
+    if args.api is not None:
+        mapping = PadMapping.from_dict({**mapping.to_dict(), "api": args.api})
     reader = GamepadReader(mapping, index=args.index)
-    print(f"reading {reader.name!r}; quit button {mapping.quit_button} (or Ctrl-C) ends the live view")
+    print(f"reading {reader.name!r} with the {reader.describe()}")
+    print(f"quit button {reader.mapping.quit_button} (or Ctrl-C) ends the live view")
     if args.calibrate:
         mapping = run_calibration(reader)
         reader.mapping = mapping
     if args.seconds != 0 or not args.calibrate:
         live(reader, args.seconds)
     if args.save:
-        mapping = PadMapping.from_dict({**mapping.to_dict(), "joystick_name": reader.name})
+        # a calibration holds the axes as read (its api says which reading); otherwise keep the file's own
+        base = reader.mapping if args.calibrate else mapping
+        mapping = PadMapping.from_dict({**base.to_dict(), "joystick_name": reader.name})
         path = mapping.save(args.save if args.save is not True else DEFAULT_PATH)
         print(f"mapping saved to {path}: {mapping.to_dict()}")
     return 0
 
 
 def add_arguments(p) -> None:
-    p.description = ("Live text view of the pad (SDL joystick API). --calibrate finds the steering and trigger "
-                     "axes (SDL drivers number them differently) and the pause/quit buttons; --save writes the "
-                     "mapping used by recording and driving.")
+    p.description = ("Live text view of the pad, saying which mapping reads it: SDL's GameController mapping "
+                     "(named sticks and buttons, the same on every OS) where SDL knows the pad, else SDL's numbered "
+                     "joystick axes. --calibrate finds the steering and trigger axes (drivers number them "
+                     "differently), the pause/quit buttons and the strategy-tag buttons; --save writes the mapping "
+                     "used by recording and driving.")
     p.add_argument("--seconds", type=float, default=10.0, help="live view length, 0 = until quit (default 10)")
     p.add_argument("--calibrate", action="store_true", help="guided calibration before the live view")
     p.add_argument("--index", type=int, default=None, help="pygame joystick index (default: the saved one or 0)")
     p.add_argument("--deadzone", type=float, default=None, help="stick deadzone 0..1 (default 0.08)")
+    p.add_argument("--api", choices=["auto", "controller", "joystick"], default=None,
+                   help="auto (default): SDL GameController where SDL knows the pad, else joystick axes")
     p.add_argument("--mapping", default=str(DEFAULT_PATH), help=f"mapping to start from (default {DEFAULT_PATH})")
     p.add_argument("--save", nargs="?", const=True, default=None, metavar="PATH",
                    help=f"save the mapping (default path {DEFAULT_PATH})")

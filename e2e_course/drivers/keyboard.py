@@ -231,6 +231,7 @@ class KeyboardDriver(Driver):
         self.rotate, self.realtime, self.clock, self.sleep = rotate, realtime, clock, sleep
         self.held: set[str] = set()
         self.tapped: set[str] = set()
+        self.touched = False
         self.backend = None
         self.paused, self.pauses = False, 0
         self.dt = 1.0 / 15.0
@@ -243,6 +244,7 @@ class KeyboardDriver(Driver):
         self.smoother.reset()
         self.held.clear()
         self.tapped.clear()
+        self.touched = False
         self.dt = 1.0 / float(getattr(backend, "fps", 15.0))
         self._realtime = self.realtime if self.realtime is not None else not getattr(backend, "paced", False)
         if self.window is not None:
@@ -256,12 +258,17 @@ class KeyboardDriver(Driver):
             quit_ = self._wait_paused()
         if quit_:
             return DriverOutput(NEUTRAL, strategy=self.strategy, stop=True)
+        self.touched = bool(self.held | self.tapped)
         controls = self.smoother.update(self.held | self.tapped, self.dt)
         self.tapped.clear()
         if self.window is not None:
             self.window.show(obs.frame, self._caption(controls))
         self._pace()
         return DriverOutput(controls, strategy=self.strategy)
+
+    def input_active(self) -> bool:
+        """Did the person hold or tap a driving key in the last step (a takeover, notebook 05)?"""
+        return self.touched
 
     # -- keys --------------------------------------------------------------------------------
     def _poll(self) -> list[KeyEvent]:

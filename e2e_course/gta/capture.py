@@ -3,8 +3,11 @@
 :class:`ScreenCapture` grabs a screen region as an RGB uint8 array. ``mss`` is the default
 and works everywhere (Windows, macOS, Linux X11, Xvfb in the tests); ``dxcam`` (Desktop
 Duplication, faster) is used on Windows when installed. The region is explicit
-``(left, top, width, height)`` or the client area of a window found by its title
-through the Win32 API (:func:`find_window_region`).
+``(left, top, width, height)`` on the screen, the client area of a window found by its
+title through the Win32 API (:func:`find_window_region`), or both: a region *inside* the
+window, relative to its client area (the paper grabbed a fixed strip below the sky), so
+the window may move between sessions. A region that does not fit the window, or reaches
+off the screen, is refused when the capture opens, with the sizes in the message.
 """
 from __future__ import annotations
 
@@ -29,6 +32,33 @@ def check_region(region) -> tuple[int, int, int, int]:
     if width <= 0 or height <= 0:
         raise CaptureError(f"region width and height must be positive, got {width}x{height}")
     return left, top, width, height
+
+
+def place_region(region, window_rect, title: str | None = None) -> tuple[int, int, int, int]:
+    """The screen region to grab: ``region`` alone, the window's client area ``window_rect``
+    alone, or ``region`` relative to that client area, which it must fit inside."""
+    if window_rect is None:
+        return check_region(region)
+    wl, wt, ww, wh = check_region(window_rect)
+    if region is None:
+        return wl, wt, ww, wh
+    left, top, width, height = check_region(region)
+    if left < 0 or top < 0 or left + width > ww or top + height > wh:
+        raise CaptureError(f"region {width}x{height} at ({left}, {top}) (--region, relative to the window) does not "
+                           f"fit window {title!r}: its client area is {ww}x{wh}, smaller than the region needs "
+                           f"({left + width}x{top + height}); set the game to at least that resolution, or give a "
+                           "--region that fits")
+    return wl + left, wt + top, width, height
+
+
+def check_on_screen(region, screen, what: str) -> None:
+    """Raise :class:`CaptureError` if ``region`` reaches outside ``screen`` (both left, top, width, height)."""
+    left, top, width, height = region
+    sl, st, sw, sh = screen
+    if left < sl or top < st or left + width > sl + sw or top + height > st + sh:
+        raise CaptureError(f"{what} left={left} top={top} width={width} height={height} reaches outside the screen "
+                           f"({sw}x{sh} at ({sl}, {st})): move the game window fully onto the screen, or give a "
+                           "region inside it")
 
 
 def _win32():
@@ -92,21 +122,27 @@ def _find_by_substring(user32, title: str):
 
 
 class ScreenCapture:
-    """Grab ``region`` (or the window ``window``) as (H, W, 3) uint8 RGB.
+    """Grab ``region`` (screen pixels), the window ``window``, or ``region`` inside ``window``
+    as (H, W, 3) uint8 RGB.
 
     ``backend``: ``"auto"`` (dxcam on Windows if installed, else mss), ``"mss"`` or
     ``"dxcam"``. ``display`` is the X11 display for mss on Linux (e.g. ``":99"``).
-    :attr:`fps` is the measured grab rate over the last ``window_frames`` grabs.
+    ``locate(title)`` finds a window's client area (default :func:`find_window_region`;
+    injectable for tests). :attr:`region` is what is grabbed, :attr:`requested_region` what
+    was asked for. :attr:`fps` is the measured grab rate over the last ``window_frames`` grabs.
     """
 
     def __init__(self, region=None, window: str | None = None, backend: str = "auto",
-                 display: str | None = None, window_frames: int = 30, timeout: float = 1.0):
+                 display: str | None = None, window_frames: int = 30, timeout: float = 1.0, locate=None):
         if backend not in BACKENDS:
             raise CaptureError(f"capture backend must be one of {BACKENDS}, got {backend!r}")
-        if (region is None) == (window is None):
-            raise CaptureError("give exactly one of region=(left, top, width, height) or window='title'")
+        if region is None and window is None:
+            raise CaptureError("give region=(left, top, width, height), window='title', or both "
+                               "(a region inside the window)")
         self.window = window
-        self.region = check_region(region) if region is not None else find_window_region(window)
+        self.requested_region = check_region(region) if region is not None else None
+        self.window_rect = (locate or find_window_region)(window) if window is not None else None
+        self.region = place_region(self.requested_region, self.window_rect, window)
         self.timeout = timeout
         self._times = collections.deque(maxlen=window_frames)
         self._last = None
@@ -125,6 +161,22 @@ class ScreenCapture:
                 self._sct = (mss.MSS if hasattr(mss, "MSS") else mss.mss)(**kw)
             except Exception as exc:   # mss raises ScreenShotError when the display cannot be opened
                 raise CaptureError(f"mss cannot open the screen{' ' + display if display else ''}: {exc}") from None
+        screen = self.screen_bounds()
+        if screen is not None:
+            try:
+                check_on_screen(self.region, screen, f"window {window!r}" if window is not None and region is None
+                                else "region (--region)")
+            except CaptureError:
+                self.close()
+                raise
+
+    def screen_bounds(self) -> tuple[int, int, int, int] | None:
+        """(left, top, width, height) of the whole screen (all monitors), or None if unknown."""
+        if self.backend == "mss":
+            m = self._sct.monitors[0]
+            return int(m["left"]), int(m["top"]), int(m["width"]), int(m["height"])
+        width, height = getattr(self._cam, "width", None), getattr(self._cam, "height", None)
+        return (0, 0, int(width), int(height)) if width and height else None
 
     @property
     def frame_shape(self) -> tuple[int, int, int]:

@@ -42,6 +42,39 @@ class ScriptedJoystick:
         return int(i in self._frame()[1])
 
 
+class ScriptedController:
+    """A ``pygame._sdl2.controller.Controller`` look-alike that plays back ``frames`` of
+    ``(axes, pressed)``: ``axes`` in SDL's GameController units (sticks -32768..32767,
+    triggers 0..32767, in SDL's axis order: left X, left Y, right X, right Y, LT, RT) and
+    ``pressed`` a set of SDL button numbers (A 0, B 1, X 2, Y 3, Back 4, Guide 5, Start 6, ...).
+    Each :meth:`advance` moves to the next frame; the last frame repeats."""
+
+    def __init__(self, frames, name: str = "Xbox Series X Controller"):
+        self.frames = [(tuple(a) + (0,) * (6 - len(a)), frozenset(b)) for a, b in frames]
+        self.name = name
+        self.i = -1
+        self.closed = False
+
+    def advance(self) -> None:
+        self.i = min(self.i + 1, len(self.frames) - 1)
+
+    def get_axis(self, axis: int) -> int:
+        return int(self.frames[max(self.i, 0)][0][axis])
+
+    def get_button(self, button: int) -> bool:
+        return button in self.frames[max(self.i, 0)][1]
+
+    def quit(self) -> None:
+        self.closed = True
+
+
+def controller_frame(steer: float = 0.0, rt: float = 0.0, lt: float = 0.0, buttons=()):
+    """One ScriptedController frame: stick X ``steer`` (-1..1), triggers ``rt``/``lt`` (0..1),
+    SDL button numbers ``buttons``."""
+    axes = [round(steer * 32767), 0, 0, 0, round(lt * 32767), round(rt * 32767)]
+    return axes, set(buttons)
+
+
 def pad_frame(steer: float = 0.0, rt: float = 0.0, lt: float = 0.0, buttons=(), layout=(0, 4, 5)):
     """One ScriptedJoystick frame for stick X ``steer`` (-1..1) and triggers pressed ``rt``/``lt``
     (0..1), in SDL's raw values (a released trigger reads -1) for the axes ``layout``."""
