@@ -25,7 +25,7 @@ METRIC_KEYS = ("episodes", "mean_time_to_failure_s", "median_time_to_failure_s",
 
 
 class TraceObserver(Observer):
-    """Per-step traces of one episode: time, lateral offset, speed, steering, throttle."""
+    """Per-step traces of one episode: time, lateral offset, speed, steering, throttle, failure, lane."""
 
     def __init__(self):
         self.rows: list[tuple] = []
@@ -37,11 +37,11 @@ class TraceObserver(Observer):
         s = next_obs.status
         self.rows.append((s.time, np.nan if s.lateral_offset is None else s.lateral_offset, s.speed,
                           decision.controls.steering, decision.controls.throttle,
-                          float(s.collided or s.out_of_lane)))
+                          float(s.collided or s.out_of_lane), -1 if s.lane_index is None else s.lane_index))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        a = np.array(self.rows, float).reshape(-1, 6)
-        return dict(zip(("time", "lateral_offset", "speed", "steering", "throttle", "failure"), a.T))
+        a = np.array(self.rows, float).reshape(-1, 7)
+        return dict(zip(("time", "lateral_offset", "speed", "steering", "throttle", "failure", "lane"), a.T))
 
 
 def autonomy_percent(interventions: int, elapsed_s: float, cost_s: float = INTERVENTION_COST_S) -> float:

@@ -1,7 +1,9 @@
-"""The main job: collect -> balance/augment -> train both models -> evaluate -> report.
+"""The main job: collect -> balance/augment -> train every model -> benchmark -> report.
 
-``e2e-course pipeline --preset quick`` runs everything for real in minutes on a CPU; each
-stage leaves its result in ``--out`` and is skipped (or resumed) when the command runs again.
+``e2e-course pipeline --preset quick`` runs everything for real in minutes on a CPU; each stage
+leaves its result in ``--out`` and is skipped (or resumed) when the command runs again. The
+models are PilotNet from scratch and the transfer models: EfficientNet-Lite0 always (its
+ImageNet weights install with the course), VGG-19 (the paper's) whenever its weights are present.
 """
 from __future__ import annotations
 
@@ -11,109 +13,119 @@ from pathlib import Path
 import numpy as np
 
 from .files import atomic_write_json
-from .presets import EVAL_SEED_BASE, STEERING_GAIN, THROTTLE_CAP, get_preset
+from .presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
 
-MODELS = ("pilotnet", "vgg19")
+MODEL_ORDER = ("pilotnet", "efficientnet_lite0", "vgg19")
 
 
 def _done(path: Path):
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _vgg_weights(weights, allow_random_init: bool) -> tuple[bool, str | None]:
-    """(train vgg19?, note). ImageNet weights from --weights, the cache, or a download."""
-    from .weights import WeightsMissing, cache_path, fetch_weights
+def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, list]:
+    """(model kinds to train, notes): VGG-19 only with its ImageNet weights (or, asked for, random filters)."""
+    from .weights import cache_path
+    kinds, notes = ["pilotnet", "efficientnet_lite0"], []
     if weights or cache_path().is_file():
-        return True, None
-    try:
-        fetch_weights(timeout=15, progress=False)
-        return True, None
-    except WeightsMissing as exc:
-        if allow_random_init:
-            return True, ("VGG-19 ran with RANDOM frozen conv filters because ImageNet weights are missing "
-                          f"({str(exc).split(';')[0]}). Its numbers say nothing about transfer learning; "
-                          "run `e2e-course fetch-weights` with internet access and run the pipeline again.")
-        return False, ("VGG-19 skipped: no ImageNet weights here (offline). Run `e2e-course fetch-weights` "
-                       "with internet access, or pass --weights PATH, or --allow-random-init to exercise "
-                       "the code with random filters.")
+        kinds.append("vgg19")
+    elif allow_random_init:
+        kinds.append("vgg19")
+        notes.append("VGG-19 ran with RANDOM FILTERS (no ImageNet weights: `e2e-course fetch-weights` with internet, "
+                     "or --weights PATH); its numbers say nothing about transfer learning.")
+    else:
+        notes.append("VGG-19 skipped: its ImageNet weights are not here (run `e2e-course fetch-weights` with internet, "
+                     "or pass --weights PATH). EfficientNet-Lite0 is the transfer model of this run.")
+    return kinds, notes
+
+
+def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_random_init: bool, progress, log) -> dict:
+    """Train one model (or resume it); returns what the report needs, kept as pipeline_done.json."""
+    from .train import train
+    done = _done(run_dir / "pipeline_done.json")
+    if done is not None:
+        log(f"[2/5] train {kind}: done earlier (best epoch {done['best_epoch']}), skipped")
+        return done
+    log(f"[2/5] train {kind} -> {run_dir}")
+    r = train(data, kind, run_dir, preset=preset, resume=(run_dir / "last.pt").exists(), seed=seed,
+              weights=weights if kind == "vgg19" else None, allow_random_init=allow_random_init, progress=progress,
+              log=log)
+    rs, rt = r.best_rmse
+    w = r.info.get("weights") or {}
+    done = {"best_epoch": r.best_epoch, "best_val_loss": r.best_val_loss, "rmse_steering": rs, "rmse_throttle": rt,
+            "trainable": r.trainable_params, "frozen": r.frozen_params, "seconds": r.wall_seconds,
+            "feature_seconds": r.feature_seconds, "stopped": r.stopped, "checkpoint": str(r.best_checkpoint),
+            "pretrained": w.get("pretrained", True) if w else None,
+            "weights_label": ("ImageNet" if w.get("pretrained") else "random filters") if w else "from scratch",
+            "augmentations": r.info.get("augmentations"), "history": r.history}
+    atomic_write_json(run_dir / "pipeline_done.json", done)
+    return done
+
+
+def baseline_val_loss(ds, preset, seed: int) -> float:
+    """Validation MSE of always predicting the training frames' mean label: the bar to beat."""
+    from .controls import STEERING_MAX, THROTTLE_MAX
+    from .train import TrainConfig, prepare_indices
+    train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
+    y = ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)
+    return float(((y[val_idx] - y[train_idx].mean(0)) ** 2).mean())
+
+
+def diagnostics(data, training: dict, preset, seed: int) -> dict:
+    """The steering-bias diagnostic of every model on the validation frames."""
+    from .dataset import open_dataset
+    from .diagnose import diagnose_checkpoint
+    from .train import TrainConfig, prepare_indices
+    ds = open_dataset(data)
+    _, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
+    return {kind: diagnose_checkpoint(t["checkpoint"], ds, val_idx) for kind, t in training.items()}
 
 
 def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, allow_random_init: bool = False,
-                 gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, progress: bool = True,
-                 log=print) -> dict:
-    """Run (or resume) every stage; returns the combined metrics and writes ``out/report.md``."""
-    from .backends import make_backend
+                 gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, levels="standard",
+                 view: str = DEFAULT_VIEW, workers: int = 1, progress: bool = True, log=print) -> dict:
+    """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
+    from .benchmark import CONSTANT, EXPERT, level_names, model_spec, run_suite
     from .collect import collect
-    from .drivers import ConstantDriver
-    from .drivers.expert import ExpertDriver
-    from .drivers.model import ModelDriver
-    from .evaluate import evaluate, finite_json
-    from .report import write_report
-    from .train import load_history, train
-    p = get_preset(preset)
-    out = Path(out)
+    from .evaluate import finite_json
+    from .figures import display_name
+    from .report import first_traces, write_report
+    p, out = get_preset(preset), Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    notes: list[str] = []
-
-    log(f"[1/4] collect {p.collect_frames} expert frames -> {out / 'data'}")
-    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, progress=progress)
+    log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {out / 'data'}")
+    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=progress)
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
-
-    train_vgg, note = _vgg_weights(weights, allow_random_init)
-    if note:
-        notes.append(note)
+    kinds, notes = plan_models(weights, allow_random_init)
+    for note in notes:
         log("      NOTE: " + note)
-    training = {}
-    for kind in MODELS:
-        run_dir = out / kind
-        if kind == "vgg19" and not train_vgg:
-            continue
-        done = _done(run_dir / "pipeline_done.json")
-        if done is None:
-            log(f"[2/4] train {kind} -> {run_dir}")
-            r = train(out / "data", kind, run_dir, preset=p, resume=(run_dir / "last.pt").exists(), weights=weights,
-                      allow_random_init=allow_random_init, seed=seed, progress=progress, log=log)
-            rs, rt = r.best_rmse
-            done = {"best_epoch": r.best_epoch, "best_val_loss": r.best_val_loss, "rmse_steering": rs,
-                    "rmse_throttle": rt, "trainable": r.trainable_params, "frozen": r.frozen_params,
-                    "seconds": r.wall_seconds, "stopped": r.stopped, "checkpoint": str(r.best_checkpoint)}
-            atomic_write_json(run_dir / "pipeline_done.json", done)
-        else:
-            log(f"[2/4] train {kind}: done earlier (best epoch {done['best_epoch']}), skipped")
-        training[kind] = done
-
-    log(f"[3/4] evaluate on {p.eval_episodes} held-out episodes of {p.eval_seconds:g} s")
-    backend = make_backend("highway", scenario={"vehicles_count": p.vehicles_count, "duration": p.eval_seconds + 5})
-    drivers = {kind: (lambda kind=kind: ModelDriver(training[kind]["checkpoint"], gain, throttle_cap))
-               for kind in training}
-    drivers["expert"] = lambda: ExpertDriver(mix="100,0,0", seed=seed)
-    drivers["constant"] = ConstantDriver
-    metrics, traces = {}, {}
-    (out / "eval").mkdir(exist_ok=True)
-    for name, make in drivers.items():
-        path = out / "eval" / f"{name}.json"
-        m = _done(path)
-        if m is None:
-            m = evaluate(make(), backend, episodes=p.eval_episodes, seed=EVAL_SEED_BASE, duration=p.eval_seconds,
-                         progress=progress, keep_traces=True, desc=f"evaluate {name}")
-            t = m.pop("traces")[0]
-            m["first_trace"] = {k: v.tolist() for k, v in t.items()}
-            atomic_write_json(path, finite_json(m))
-        else:
-            log(f"      {name}: evaluated earlier ({path}), skipped")
-        metrics[name] = m
-        traces[name] = {k: np.asarray(v, float) for k, v in m["first_trace"].items()}
-        log(f"      {name:9s} median TTF {m['median_time_to_failure_s']:.1f} s, autonomy {m['autonomy_percent']:.1f} %, "
-            f"collisions {m['collisions']}, departures {m['lane_departures']}")
-    combined = {"preset": p.name, "drivers": {k: {kk: vv for kk, vv in v.items() if kk != "first_trace"}
-                                              for k, v in metrics.items()}, "training": training, "notes": notes}
-    atomic_write_json(out / "metrics.json", finite_json(combined))
-
-    log("[4/4] report")
-    histories = {kind: load_history(out / kind) for kind in training}
-    info = {"preset": p.name, "frames": c.frames, "episodes": c.episodes, "data": str(out / "data"),
-            "eval_episodes": p.eval_episodes, "eval_seconds": p.eval_seconds, "eval_seed": EVAL_SEED_BASE,
-            "gain": gain, "cap": throttle_cap, "training": training}
-    report = write_report(out, info, histories, metrics, traces, notes)
+    training = {k: train_one(out / "data", k, out / k, p, seed, weights, allow_random_init, progress, log)
+                for k in kinds}
+    labels = {k: display_name(k, t["pretrained"]) for k, t in training.items()}
+    names = level_names(levels)
+    log(f"[3/5] benchmark: {len(training) + 2} drivers x {len(names)} levels ({', '.join(names)}), "
+        f"{p.eval_episodes} episodes of {p.eval_seconds:g} s each")
+    drivers = {k: model_spec(t["checkpoint"], gain, throttle_cap) for k, t in training.items()}
+    drivers.update(expert=EXPERT, constant=CONSTANT)
+    suite = run_suite(drivers, names, p, out, view, workers, progress, log)
+    log("[4/5] diagnose the models' steering on validation frames")
+    diag = diagnostics(out / "data", training, p, seed)
+    combined = {"preset": p.name, "view": view, "suite": suite, "training": training, "notes": notes,
+                "diagnostics": {k: {kk: v for kk, v in d.items() if not kk.endswith("_steering")} for k, d in diag.items()}}
+    atomic_write_json(out / "metrics.json", finite_json(_without_traces(combined)))
+    log("[5/5] report")
+    from .dataset import open_dataset
+    info = {"preset": p.name, "view": view, "frames": c.frames, "episodes": c.episodes, "data": "data",
+            "eval_episodes": p.eval_episodes, "eval_seconds": p.eval_seconds, "gain": gain, "cap": throttle_cap,
+            "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}
+    histories = {k: t["history"] for k, t in training.items()}
+    report = write_report(out, info, training, histories, suite, first_traces(suite), diag, notes, labels)
     log(f"      {report}")
     return combined
+
+
+def _without_traces(obj):
+    """The results without per-step traces (they stay in eval/<level>/<driver>.json)."""
+    if isinstance(obj, dict):
+        return {k: _without_traces(v) for k, v in obj.items() if k not in ("first_trace", "history")}
+    if isinstance(obj, list):
+        return [_without_traces(v) for v in obj]
+    return obj

@@ -1,135 +1,146 @@
-"""Figures and the Markdown report of a pipeline run (notebook 04 shows the same figures)."""
+"""The Markdown report of a pipeline run, its figures as PNGs beside it (notebook 04 shows the same).
+
+Every closed-loop number comes with its 95 % bootstrap interval over episodes, and differences
+between drivers are stated as measured or not (:mod:`e2e_course.stats`).
+"""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-DRIVER_COLOURS = {"pilotnet": "tab:blue", "vgg19": "tab:orange", "expert": "tab:green", "constant": "tab:gray"}
+from .figures import display_name, plot_loss_curves, plot_steering_bias, plot_suite, plot_traces, pyplot
+from .files import atomic_write_text
 
 
-def _plt():
-    import matplotlib
-
-    from .notebook import _in_notebook
-    if matplotlib.get_backend().lower() != "agg" and not _in_notebook():
-        matplotlib.use("Agg")        # a command-line run writes PNGs and never needs a screen
-    import matplotlib.pyplot as plt
-    return plt
+def _fmt(iv, unit: str = "") -> str:
+    return f"{iv.estimate:.1f}{unit} [{iv.low:.1f}, {iv.high:.1f}]"
 
 
-def plot_loss_curves(histories: dict, ax=None):
-    """Train/validation loss per epoch for each model side by side (the paper's Fig. 8)."""
-    plt = _plt()
-    if ax is None:
-        fig, axes = plt.subplots(1, max(len(histories), 1), figsize=(5 * max(len(histories), 1), 3.2), squeeze=False)
-        axes = axes[0]
-    else:
-        fig, axes = ax.figure, [ax] * len(histories)
-    for a, (name, rows) in zip(axes, histories.items()):
-        ep = [r["epoch"] for r in rows]
-        a.plot(ep, [r["train_loss"] for r in rows], "o-", label="train", color=DRIVER_COLOURS.get(name))
-        a.plot(ep, [r["val_loss"] for r in rows], "s--", label="validation", color="k")
-        a.set(title=name, xlabel="epoch", ylabel="MSE (normalised)")
-        a.legend()
-    fig.tight_layout()
-    return fig
-
-
-def plot_time_to_failure(metrics: dict, ax=None, duration: float | None = None):
-    """Per-episode time driven before the first failure, per driver (the paper's Fig. 9)."""
-    plt = _plt()
-    names = list(metrics)
-    n_ep = max(len(m["per_episode"]) for m in metrics.values())
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(max(6, 0.6 * n_ep * len(names)), 3.2))
-    width = 0.8 / len(names)
-    for k, name in enumerate(names):
-        ttf = [e["time_to_failure_s"] for e in metrics[name]["per_episode"]]
-        ax.bar(np.arange(len(ttf)) + k * width, ttf, width, label=f"{name} (median {np.median(ttf):.0f} s)",
-               color=DRIVER_COLOURS.get(name))
-    if duration:
-        ax.axhline(duration, color="k", lw=0.8, ls=":", label="episode length")
-    ax.set(xlabel="held-out episode", ylabel="time to first failure (s)",
-           title="time driven without leaving the lane or hitting a vehicle")
-    ax.set_xticks(np.arange(n_ep) + 0.4 - width / 2, [str(i) for i in range(n_ep)])
-    ax.legend(fontsize=8)
-    ax.figure.tight_layout()
-    return ax.figure
-
-
-def plot_traces(traces: dict, axes=None):
-    """Lateral offset, steering and throttle over time for one episode of each driver."""
-    plt = _plt()
-    if axes is None:
-        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
-    for name, t in traces.items():
-        c = DRIVER_COLOURS.get(name)
-        axes[0].plot(t["time"], t["lateral_offset"], label=name, color=c)
-        axes[1].plot(t["time"], t["steering"], color=c)
-        axes[2].plot(t["time"], t["throttle"], color=c)
-        fails = t["time"][t["failure"] > 0]
-        for x in fails:
-            axes[0].axvline(x, color=c, alpha=0.4, lw=0.8)
-    for y in (3.0, -3.0):
-        axes[0].axhline(y, color="r", ls=":", lw=0.8)
-    axes[0].set(ylabel="lateral offset (m)", title="closed-loop traces (red: completely out of the lane)")
-    axes[1].set(ylabel="steering (-100..100)")
-    axes[2].set(ylabel="throttle (-60..60)", xlabel="time (s)")
-    axes[0].legend(fontsize=8, ncol=4)
-    axes[0].figure.tight_layout()
-    return axes[0].figure
-
-
-def metrics_table(metrics: dict) -> str:
-    """The comparison table as Markdown."""
-    head = ("| driver | episodes | mean TTF (s) | median TTF (s) | autonomy % | collisions | lane departures "
-            "| mean abs lateral (m) | mean speed (m/s) | loop FPS | latency p50 / p95 (ms) |")
-    rows = [head, "|" + "---|" * 11]
-    for name, m in metrics.items():
-        rows.append(f"| {name} | {m['episodes']} | {m['mean_time_to_failure_s']:.1f} | {m['median_time_to_failure_s']:.1f} "
-                    f"| {m['autonomy_percent']:.1f} | {m['collisions']} | {m['lane_departures']} "
-                    f"| {m['mean_abs_lateral_offset_m']:.2f} | {m['mean_speed_mps']:.1f} | {m['fps']:.0f} "
-                    f"| {m['model_latency_ms_p50']:.2f} / {m['model_latency_ms_p95']:.2f} |")
+def suite_table(suite: dict, labels: dict | None = None) -> str:
+    """Per level and driver: median and mean time to failure and autonomy, each with its 95 % interval."""
+    from .stats import summarise
+    labels = labels or {}
+    rows = ["| level | driver | median TTF (s) | mean TTF (s) | autonomy % | collisions | departures | failure kinds |",
+            "|---|---|---|---|---|---|---|---|"]
+    for level, res in suite["levels"].items():
+        for name, m in res["drivers"].items():
+            s = summarise(m)
+            kinds = ", ".join(f"{k} {n}" for k, n in m.get("failure_kinds", {}).items()) or "-"
+            rows.append(f"| {level} | {labels.get(name, display_name(name))} | {_fmt(s['median_time_to_failure_s'])} | "
+                        f"{_fmt(s['mean_time_to_failure_s'])} | {_fmt(s['autonomy_percent'])} | {m['collisions']} | "
+                        f"{m['lane_departures']} | {kinds} |")
     return "\n".join(rows)
 
 
-def write_report(out: Path, info: dict, histories: dict, metrics: dict, traces: dict, notes: list[str]) -> Path:
-    """``out/report.md`` with figures as PNG beside it."""
-    from .files import atomic_write_bytes
-    plt = _plt()
+def comparison_lines(suite: dict, a: str, b: str, labels: dict | None = None) -> list[str]:
+    """One line per level: the paired difference of ``b`` over ``a`` (same seeds), measured or not."""
+    from .stats import compare_runs
+    labels = labels or {}
+    lines = []
+    for level, res in suite["levels"].items():
+        if a in res["drivers"] and b in res["drivers"]:
+            c = compare_runs(res["drivers"][a], res["drivers"][b], name_a=labels.get(a, display_name(a)),
+                             name_b=labels.get(b, display_name(b)))
+            lines.append(f"- {level}: autonomy: {c.differences['autonomy_percent'].verdict}; time to failure: "
+                         f"{c.differences['time_to_failure_s'].verdict}")
+    return lines
+
+
+def training_table(training: dict, labels: dict) -> str:
+    rows = ["| model | weights | best epoch | best val loss | val RMSE steering (/100) | val RMSE throttle (/60) | "
+            "trainable | frozen | feature pass (s) | train time (s) | time to reach {target} (s) | augmentations |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    target = max(t["best_val_loss"] for t in training.values())
+    rows[0] = rows[0].format(target=f"val loss {target:.4f}")
+    for name, t in training.items():
+        aug = t.get("augmentations") or {}
+        seen = ", ".join(f"{k} {aug[k]:g}" for k in ("flip", "dark", "shift", "shadow") if aug.get(k)) or "none"
+        rows.append(f"| {labels[name]} | {t.get('weights_label', '-')} | {t['best_epoch']} | {t['best_val_loss']:.4f} | "
+                    f"{t['rmse_steering']:.1f} | {t['rmse_throttle']:.1f} | {t['trainable']:,} | {t['frozen']:,} | "
+                    f"{t.get('feature_seconds', 0):.0f} | {t['seconds']:.0f} | {time_to_reach(t, target):.0f} | "
+                    f"{seen} ({aug.get('how', '-')}) |")
+    return "\n".join(rows)
+
+
+def time_to_reach(t: dict, target: float) -> float:
+    """Wall seconds until the validation loss first reached ``target`` (feature pass included)."""
+    elapsed = t.get("feature_seconds", 0.0)
+    for row in t.get("history", []):
+        elapsed += row["train_seconds"] + row["val_seconds"]
+        if row["val_loss"] <= target + 1e-12:
+            return elapsed
+    return math.nan
+
+
+def _save(out: Path, name: str, fig) -> str:
+    plt = pyplot()
+    fig.savefig(out / name, dpi=90)
+    plt.close(fig)
+    return name
+
+
+def write_report(out, info: dict, training: dict, histories: dict, suite: dict, traces: dict,
+                 diagnostics: dict, notes: list, labels: dict) -> Path:
+    """``out/report.md`` with its figures (PNG) beside it."""
     out = Path(out)
-    figs = {}
-    if histories:
-        figs["loss_curves.png"] = plot_loss_curves(histories)
-    if metrics:
-        figs["time_to_failure.png"] = plot_time_to_failure(metrics, duration=info.get("eval_seconds"))
-    if traces:
-        figs["traces.png"] = plot_traces(traces)
-    for name, fig in figs.items():
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
-    lines = [f"# e2e_course pipeline report ({info['preset']} preset)", "",
-             f"Dataset: {info['frames']} frames in {info['episodes']} expert episodes ({info['data']}). "
-             f"Evaluation: {info['eval_episodes']} held-out episodes of {info['eval_seconds']:g} s "
-             f"(seeds from {info['eval_seed']}), steering gain {info['gain']}, throttle cap {info['cap']:.0%}.", ""]
+    lines = [f"# e2e_course pipeline report ({info['preset']} preset, {info['view']} view)", "",
+             f"Dataset: {info['frames']} frames in {info['episodes']} expert episodes (`{info['data']}`). "
+             f"Evaluation: {info['eval_episodes']} held-out episodes of {info['eval_seconds']:g} s per level, "
+             f"steering gain {info['gain']}, throttle cap {info['cap']:.0%} (at most {info['cap'] * 60:g} of 60).", ""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     if histories:
-        lines += ["## Training (paper Fig. 8)", "", "![loss curves](loss_curves.png)", "",
-                  "| model | best epoch | val loss | val RMSE steering (/100) | val RMSE throttle (/60) | trainable | frozen | train time (s) |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for name, t in info["training"].items():
-            lines.append(f"| {name} | {t['best_epoch']} | {t['best_val_loss']:.4f} | {t['rmse_steering']:.1f} "
-                         f"| {t['rmse_throttle']:.1f} | {t['trainable']:,} | {t['frozen']:,} | {t['seconds']:.0f} |")
-        lines.append("")
-    if metrics:
-        lines += ["## Closed loop (paper Fig. 9)", "", "![time to failure](time_to_failure.png)", "",
-                  metrics_table(metrics), "", "TTF: time to the first failure (going completely out of the lane "
-                  "or hitting a vehicle). Autonomy: (1 - failures x 6 s / elapsed) x 100, with the car put back "
-                  "on its lane centre after each failure.", ""]
+        fig = plot_loss_curves(histories, info.get("baseline_val_loss"), labels)
+        lines += ["## Training (the paper's Fig. 8)", "", f"![loss curves]({_save(out, 'loss_curves.png', fig)})", "",
+                  training_table(training, labels), "",
+                  "The dotted line is the validation loss of always predicting the training mean.", ""]
+    if suite:
+        fig = plot_suite(suite, labels)
+        lines += ["## Closed loop on the benchmark levels (the paper's Fig. 9)", "",
+                  f"![benchmark]({_save(out, 'benchmark.png', fig)})", "", suite_table(suite, labels), "",
+                  "TTF: time to the first failure (a collision, or the car completely out of its lane or off the "
+                  "road). Autonomy: (1 - failures x 6 s / elapsed) x 100, the car put back on its lane centre "
+                  "after each failure. Brackets: 95 % bootstrap intervals over episodes.", ""]
+        models = [n for n in training if n in next(iter(suite["levels"].values()))["drivers"]]
+        for a, b in zip(models, models[1:]):
+            lines += [f"Paired on the same seeds, {labels[b]} against {labels[a]}:"] + \
+                comparison_lines(suite, a, b, labels) + [""]
+        lines += gallery_lines(suite, labels)
     if traces:
-        lines += ["## Traces of the first episode", "", "![traces](traces.png)", ""]
+        fig = plot_traces(traces, info.get("lanes", 4), info.get("lane_width", 4.0), labels)
+        lines += ["## Traces of the first cruise episode", "", f"![traces]({_save(out, 'traces.png', fig)})", ""]
+    if diagnostics:
+        fig = plot_steering_bias(diagnostics, labels)
+        lines += ["## What the models predict on validation frames", "",
+                  f"![steering bias]({_save(out, 'steering_bias.png', fig)})", ""] + [
+            f"- {labels[n]}: on {d['straight_frames']} straight-stretch frames the expert steered "
+            f"{d['straight_label_mean']:+.1f} on average and the model predicts {d['straight_predicted_mean']:+.1f}; "
+            f"steering RMSE {d['steering_rmse']:.1f} (paper units)." for n, d in diagnostics.items()] + [""]
     path = out / "report.md"
-    atomic_write_bytes(path, lambda f: f.write("\n".join(lines).encode()))
+    atomic_write_text(path, "\n".join(lines))
     return path
+
+
+def gallery_lines(suite: dict, labels: dict, per_driver: int = 2) -> list[str]:
+    """The first failures of each driver: the last 2 s before it, as saved by the benchmark."""
+    lines = ["### The last 2 s before failures", ""]
+    for level, res in suite["levels"].items():
+        for name, m in res["drivers"].items():
+            for g in m.get("gallery", [])[:per_driver]:
+                lines.append(f"- {labels.get(name, display_name(name))}, {level}: {g['kind']} at {g['time']:.1f} s "
+                             f"(seed {g['seed']})\n\n  ![{g['kind']}](gallery/{level}/{g['image']})")
+    return lines + [""] if len(lines) > 2 else []
+
+
+def metrics_table(metrics: dict, labels: dict | None = None) -> str:
+    """One evaluation (driver -> metrics) as a Markdown table with 95 % intervals."""
+    return suite_table({"levels": {"": {"drivers": metrics}}}, labels).replace("|  |", "| - |")
+
+
+def first_traces(suite: dict, level: str = "cruise") -> dict:
+    """driver -> the first episode's trace arrays on ``level`` (or the first level run)."""
+    res = suite["levels"].get(level) or next(iter(suite["levels"].values()))
+    return {n: {k: np.asarray(v, float) for k, v in m["first_trace"].items()} for n, m in res["drivers"].items()
+            if "first_trace" in m}

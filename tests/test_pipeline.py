@@ -15,7 +15,7 @@ from e2e_course.models import PilotNet
 from e2e_course.pipeline import run_pipeline
 from e2e_course.preprocess import default_config
 
-DRIVERS = ("pilotnet", "vgg19", "expert", "constant")
+DRIVERS = ("pilotnet", "efficientnet_lite0", "vgg19", "expert", "constant")
 
 
 @pytest.fixture
@@ -29,46 +29,52 @@ def tiny_quick(monkeypatch, tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
-def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path):
+def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path, monkeypatch):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "no_weights_here"))
     out = tmp_path / "run"
     log1: list[str] = []
-    first = run_pipeline(out, preset=tiny_quick, allow_random_init=True, progress=False, log=log1.append)
-
-    for name in ("report.md", "metrics.json", "loss_curves.png", "time_to_failure.png", "traces.png",
-                 "pilotnet/best.pt", "vgg19/best.pt", "pilotnet/pipeline_done.json", "vgg19/history.json"):
+    first = run_pipeline(out, preset=tiny_quick, allow_random_init=True, levels="cruise,lag", progress=False,
+                         log=log1.append)
+    for name in ("report.md", "metrics.json", "loss_curves.png", "benchmark.png", "traces.png", "steering_bias.png",
+                 "pilotnet/best.pt", "efficientnet_lite0/best.pt", "vgg19/best.pt", "pilotnet/pipeline_done.json",
+                 "vgg19/history.json"):
         assert (out / name).is_file(), name
-    for name in ("loss_curves.png", "time_to_failure.png", "traces.png"):
+    for name in ("loss_curves.png", "benchmark.png", "traces.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(first["drivers"]) == sorted(DRIVERS)
+    suite = first["suite"]["levels"]
+    assert sorted(suite) == ["cruise", "lag"]
     on_disk = json.loads((out / "metrics.json").read_text())
-    for name in DRIVERS:
-        assert set(METRIC_KEYS) <= set(first["drivers"][name]), name
-        assert set(METRIC_KEYS) <= set(on_disk["drivers"][name]), name
-        assert first["drivers"][name]["episodes"] == 1
-        assert (out / "eval" / f"{name}.json").is_file()
-    expert = first["drivers"]["expert"]
+    for level in ("cruise", "lag"):
+        assert sorted(suite[level]["drivers"]) == sorted(DRIVERS)
+        for name in DRIVERS:
+            assert set(METRIC_KEYS) <= set(on_disk["suite"]["levels"][level]["drivers"][name]), name
+            assert suite[level]["drivers"][name]["episodes"] == 1
+            assert (out / "eval" / level / f"{name}.json").is_file()
+    expert = suite["cruise"]["drivers"]["expert"]
     assert expert["collisions"] == 0 and expert["lane_departures"] == 0   # 3 s on a held-out seed
     assert expert["elapsed_s"] == pytest.approx(3.0, abs=0.1)
     report = (out / "report.md").read_text()
-    assert "RANDOM" in report and "quick preset" in report
-    assert "![time to failure](time_to_failure.png)" in report and "| pilotnet |" in report
-    assert any("RANDOM" in line for line in log1)
+    assert "VGG-19 (random filters)" in report and "quick preset" in report and "EfficientNet-Lite0 |" in report
+    assert "![benchmark](benchmark.png)" in report and "| cruise | PilotNet |" in report and "[" in report
+    assert any("RANDOM FILTERS" in line for line in log1)
+    assert first["training"]["efficientnet_lite0"]["pretrained"] is True
     frames = len(open_dataset(out / "data"))
     assert frames == 150
-    evals = {n: (out / "eval" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS}
+    evals = {n: (out / "eval" / "lag" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS}
     best = (out / "pilotnet" / "best.pt").stat().st_mtime_ns
 
     log2: list[str] = []
-    second = run_pipeline(out, preset=tiny_quick, allow_random_init=True, progress=False, log=log2.append)
+    second = run_pipeline(out, preset=tiny_quick, allow_random_init=True, levels="cruise,lag", progress=False,
+                          log=log2.append)
     assert any("train pilotnet: done earlier" in line for line in log2)
     assert any("train vgg19: done earlier" in line for line in log2)
-    assert not any(line.startswith("[2/4] train pilotnet ->") for line in log2)
-    assert sum("evaluated earlier" in line for line in log2) == len(DRIVERS)
+    assert not any(line.startswith("[2/5] train pilotnet ->") for line in log2)
+    assert any("10 (driver, level) results evaluated earlier" in line for line in log2)
     assert len(open_dataset(out / "data")) == frames
     assert (out / "pilotnet" / "best.pt").stat().st_mtime_ns == best
-    assert {n: (out / "eval" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS} == evals   # not re-evaluated
-    assert second["drivers"]["pilotnet"]["median_time_to_failure_s"] == \
-        first["drivers"]["pilotnet"]["median_time_to_failure_s"]
+    assert {n: (out / "eval" / "lag" / f"{n}.json").stat().st_mtime_ns for n in DRIVERS} == evals
+    assert second["suite"]["levels"]["cruise"]["drivers"]["pilotnet"]["median_time_to_failure_s"] == \
+        suite["cruise"]["drivers"]["pilotnet"]["median_time_to_failure_s"]
 
 
 def test_drive_command_writes_a_gif(tmp_path, capsys):

@@ -1,7 +1,7 @@
 """``e2e-course pipeline``: the whole course in one command (the README's main job)."""
 from __future__ import annotations
 
-from .common import add_inference, add_preset, add_progress
+from .common import add_inference, add_preset, add_progress, add_view
 
 
 def add_arguments(p) -> None:
@@ -11,6 +11,10 @@ def add_arguments(p) -> None:
     p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet weights file (default: torchvision's cache)")
     p.add_argument("--allow-random-init", action="store_true",
                    help="train VGG-19 with random frozen convs when ImageNet weights are missing (loudly noted)")
+    p.add_argument("--suite", default="standard", metavar="LEVELS",
+                   help="benchmark levels: a suite name (standard) or a comma list such as cruise,lag")
+    p.add_argument("--workers", type=int, default=1, help="evaluation worker processes (default 1)")
+    add_view(p)
     add_inference(p)
     add_progress(p)
 
@@ -21,5 +25,5 @@ def run(args) -> int:
     preset = get_preset(args.preset)
     run_pipeline(args.out or f"runs/{preset.name}", preset=preset, seed=args.seed, weights=args.weights,
                  allow_random_init=args.allow_random_init, gain=args.gain, throttle_cap=args.throttle_cap,
-                 progress=not args.no_progress)
+                 levels=args.suite, view=args.view, workers=args.workers, progress=not args.no_progress)
     return 0

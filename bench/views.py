@@ -1,0 +1,78 @@
+"""The two perception problems side by side: PilotNet learned on dashcam frames against the same
+recipe on top-down (heading) frames, one preset, one run.
+
+    nice python bench/views.py [--preset laptop] [--out runs/bench-views] [--views dashcam,heading]
+
+For each view: the scripted expert records the preset's frames, PilotNet trains on them
+(the preset's epochs, early stopping), then drives the preset's held-out episodes (seeds from
+10,000, traffic, curved course, gain 1.5, cap 60 %). Each stage resumes from ``--out``. The table
+shows, per view, the collection rate, the best validation loss, time to failure, autonomy with
+its 95 % bootstrap interval, failures, mean |lateral offset| and closed-loop FPS.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def run_view(view: str, preset, out: Path) -> dict:
+    from e2e_course.backends import make_backend
+    from e2e_course.collect import collect
+    from e2e_course.drivers.model import ModelDriver
+    from e2e_course.evaluate import evaluate, finite_json
+    from e2e_course.files import atomic_write_json
+    from e2e_course.presets import EVAL_SEED_BASE
+    from e2e_course.train import load_history, train
+    done = out / view / "result.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    t0 = time.perf_counter()
+    c = collect(out / view / "data", preset=preset, view=view, progress=False)
+    collect_s = time.perf_counter() - t0
+    run = out / view / "pilotnet"
+    r = train(out / view / "data", "pilotnet", run, preset=preset, resume=(run / "last.pt").exists(), progress=False,
+              log=None)
+    backend = make_backend("highway", view=view,
+                           scenario={"vehicles_count": preset.vehicles_count, "duration": preset.eval_seconds + 5})
+    m = evaluate(ModelDriver(r.best_checkpoint), backend, episodes=preset.eval_episodes, seed=EVAL_SEED_BASE,
+                 duration=preset.eval_seconds, progress=False)
+    result = {"view": view, "frames": c.frames, "collect_seconds": collect_s, "best_epoch": r.best_epoch,
+              "best_val_loss": r.best_val_loss, "epochs": len(load_history(run)), "metrics": m}
+    atomic_write_json(done, finite_json(result))
+    return result
+
+
+def table(results: list, preset) -> str:
+    from e2e_course.stats import autonomy_interval
+    head = ("| view | frames | best val MSE (epoch) | median TTF (s) | autonomy % [95 % CI] | collisions | "
+            "departures | mean abs lateral (m) | loop FPS |")
+    rows = [f"Preset {preset.name}: {preset.eval_episodes} held-out episodes of {preset.eval_seconds:g} s", "",
+            head, "|" + "---|" * 9]
+    for r in results:
+        m = r["metrics"]
+        eps = m["per_episode"]
+        ci = autonomy_interval([e["collisions"] + e["lane_departures"] + e["driver_failures"] for e in eps],
+                               [e["duration_s"] for e in eps])
+        rows.append(f"| {r['view']} | {r['frames']} | {r['best_val_loss']:.4f} ({r['best_epoch']}) | "
+                    f"{m['median_time_to_failure_s']:.0f} | {m['autonomy_percent']:.1f} [{ci.low:.1f}, {ci.high:.1f}] | "
+                    f"{m['collisions']} | {m['lane_departures']} | {m['mean_abs_lateral_offset_m']:.2f} | {m['fps']:.0f} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    from e2e_course.presets import get_preset
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="laptop")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--views", default="dashcam,heading")
+    a = ap.parse_args()
+    preset = get_preset(a.preset)
+    out = Path(a.out or f"runs/bench-views-{preset.name}")
+    results = [run_view(v, preset, out) for v in a.views.split(",")]
+    print(table(results, preset))
+
+
+if __name__ == "__main__":
+    main()
