@@ -153,7 +153,7 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
         log(f"      {len(names) * len(drivers) - len(jobs)} (driver, level) results evaluated earlier, kept")
     bar = tqdm(total=len(jobs), desc="benchmark", unit="job", disable=not progress or not jobs)
     for job, metrics in _run_all(jobs, workers):
-        metrics["settings"] = job["settings"]
+        metrics["settings"], metrics["level"] = job["settings"], job["level"]
         if job["path"] is not None:
             job["path"].parent.mkdir(parents=True, exist_ok=True)
             atomic_write_json(job["path"], finite_json(metrics))

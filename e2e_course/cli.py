@@ -26,6 +26,7 @@ COMMANDS = {
     "dataset-info": ("dataset_info", "summarise a recorded dataset: counts, strategy mix, label histograms", ()),
     "train": ("train", "train PilotNet or a transfer model on a dataset", ()),
     "evaluate": ("evaluate", "drive held-out episodes and score a model or a baseline (JSON metrics)", ()),
+    "compare": ("compare", "the paired difference of two evaluations on the same seeds, with its interval", ()),
     "drive": ("drive", "let a trained model drive one episode, optionally saved as a video", ()),
     "pipeline": ("pipeline", "the whole course: collect, train, evaluate, write a report", ()),
     "fetch-weights": ("fetch_weights", "download VGG-19's ImageNet weights for offline use", ()),

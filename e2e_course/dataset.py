@@ -203,6 +203,10 @@ def merge_manifests(roots: list, manifests: list) -> dict:
                                    f"{get(first)!r}; datasets of different {what} do not mix")
     merged = {k: first[k] for k in ("schema_version", "backend", "frame_shape", "frame_dtype", "fps") if k in first}
     merged["settings"] = {"view": dataset_view(first), "parts": [str(r) for r in roots]}
+    for key in ("capture", "label_mode"):          # kept where every part agrees (GTA V's grab, the labels)
+        values = [m.get("settings", {}).get(key) for m in manifests]
+        if values[0] is not None and all(v == values[0] for v in values):
+            merged["settings"][key] = values[0]
     merged["parts"] = [{"root": str(r), "manifest": {k: v for k, v in m.items() if k not in ("created", "updated")}}
                        for r, m in zip(roots, manifests)]
     merged["shards"] = [s for m in manifests for s in m["shards"]]

@@ -82,8 +82,11 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
 
 def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, allow_random_init: bool = False,
                  gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, levels="standard",
-                 view: str = DEFAULT_VIEW, workers: int = 1, progress: bool = True, log=print) -> dict:
-    """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
+                 view: str = DEFAULT_VIEW, workers: int | None = None, progress: bool = True, log=print) -> dict:
+    """Run (or resume) every stage; returns the combined results and writes ``out/report.md``.
+    ``workers``: evaluation processes (default: one per CPU core, at most 4)."""
+    import os
+    workers = workers or min(os.cpu_count() or 1, 4)
     from .benchmark import CONSTANT, EXPERT, level_names, model_spec, run_suite
     from .collect import collect
     from .evaluate import finite_json

@@ -20,6 +20,7 @@ THROTTLE_CAP = 0.6             # ... and its throttle capped at this fraction of
 DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}   # percent of frames
 INTERVENTION_COST_S = 6.0      # NVIDIA's autonomy metric: each intervention costs 6 s
 EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation never does
+TAKEOVER_SEED_BASE = 20_000    # seeds of drives whose takeovers are recorded (apart from both)
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
 DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.views)
 
@@ -47,7 +48,7 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=600, episode_seconds=20, train_frames=500, val_frames=100,
-                    epochs=2, batch_size=64, patience=2, eval_episodes=2, eval_seconds=10,
+                    epochs=2, batch_size=64, patience=2, eval_episodes=6, eval_seconds=10,
                     vehicles_count=12),
     "laptop": Preset("laptop", collect_frames=12_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,

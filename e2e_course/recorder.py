@@ -44,7 +44,7 @@ def prepare_folder(root: Path) -> None:
     """Create ``root/shards`` and check it can be written; refuse a non-empty non-dataset folder."""
     if root.exists() and not root.is_dir():
         raise DatasetError(f"{root}: exists and is not a folder")
-    if root.is_dir() and not (root / MANIFEST).exists() and any(root.iterdir()):
+    if root.is_dir() and not (root / MANIFEST).exists() and any(p for p in root.iterdir() if not _empty_shards(p)):
         raise DatasetError(f"{root}: folder is not empty and holds no dataset ({MANIFEST}); "
                            "refusing to write into it")
     try:
@@ -54,6 +54,11 @@ def prepare_folder(root: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise DatasetError(f"{root}: output folder cannot be written ({exc.strerror or exc})") from None
+
+
+def _empty_shards(path: Path) -> bool:
+    """The empty shards folder a recording that stored nothing leaves behind."""
+    return path.name == SHARD_DIR and path.is_dir() and not any(path.iterdir())
 
 
 def new_manifest(backend: str, frame_shape, fps: float) -> dict:

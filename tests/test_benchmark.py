@@ -4,8 +4,18 @@ from dataclasses import replace
 import pytest
 
 from e2e_course import presets
-from e2e_course.benchmark import (CONSTANT, EXPERT, LEVELS, LevelError, level_names, level_scenario, level_seeds,
-                                  levels_table, run_job, run_suite)
+from e2e_course.benchmark import (
+    CONSTANT,
+    EXPERT,
+    LEVELS,
+    LevelError,
+    level_names,
+    level_scenario,
+    level_seeds,
+    levels_table,
+    run_job,
+    run_suite,
+)
 
 SHORT = replace(presets.PRESETS["quick"], eval_episodes=2, eval_seconds=20, vehicles_count=20)
 

@@ -2,12 +2,12 @@
 (notebook 04; ``--backend gta`` and ``--record-takeovers``: notebook 05)."""
 from __future__ import annotations
 
+from ..presets import TAKEOVER_SEED_BASE
 from .common import add_inference, add_preset, add_scenario, add_view
 
 SUPERVISORS = ("expert", "keyboard", "pad")
 # Takeover recordings are training data: their seeds stay clear of collection (0, 1, ...) and
 # of evaluation (EVAL_SEED_BASE, 10000 on).
-TAKEOVER_SEED_BASE = 20_000
 
 
 def add_arguments(p) -> None:

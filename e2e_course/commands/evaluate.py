@@ -1,78 +1,104 @@
-"""``e2e-course evaluate``: closed-loop metrics for a checkpoint or a baseline driver (notebook 04)."""
+"""``e2e-course evaluate``: closed-loop metrics for a checkpoint or a baseline driver, on one
+scenario or on the benchmark's levels (notebook 04)."""
 from __future__ import annotations
 
 from ..presets import EVAL_SEED_BASE
-from .common import (
-    add_constant_throttle,
-    add_inference,
-    add_preset,
-    add_progress,
-    add_scenario,
-    add_view,
-)
+from .common import add_constant_throttle, add_inference, add_preset, add_progress, add_scenario, add_view
 
 
 def add_arguments(p) -> None:
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", metavar="CKPT", help="a trained model (best.pt)")
     who.add_argument("--driver", choices=["expert", "constant"], help="a baseline instead of a model")
+    p.add_argument("--suite", metavar="LEVELS", default=None,
+                   help="the benchmark: a suite (standard) or levels (cruise,traffic,curves,lighting,lag,unseen); "
+                        "each level has its own held-out seeds")
     add_preset(p)
     p.add_argument("--episodes", type=int, default=None, help="held-out episodes (default: the preset's)")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds per episode (default: the preset's)")
     p.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
-                   help=f"first episode seed (default {EVAL_SEED_BASE}: never used for collection)")
+                   help=f"first episode seed without --suite (default {EVAL_SEED_BASE}: never used for collection)")
     add_scenario(p)
     add_view(p)
     add_inference(p)
     add_constant_throttle(p)
+    p.add_argument("--workers", type=int, default=1, help="with --suite: worker processes (default 1)")
     p.add_argument("--device", default=None, help="for the model: auto (default), cpu, cuda")
     p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
     add_progress(p)
 
 
 def make_driver(args):
-    from ..drivers import ConstantDriver
-    from ..drivers.expert import ExpertDriver
-    from ..drivers.model import ModelDriver
+    from ..benchmark import make_driver as from_spec
+    return from_spec(driver_spec(args))
+
+
+def driver_spec(args) -> dict:
+    from ..benchmark import CONSTANT, EXPERT, model_spec
     if args.checkpoint:
-        return ModelDriver(args.checkpoint, steering_gain=args.gain, throttle_cap=args.throttle_cap,
-                           device=args.device)
-    if args.driver == "expert":
-        return ExpertDriver(mix="100,0,0", seed=args.seed)
-    return ConstantDriver(0.0, args.constant_throttle)
+        return model_spec(args.checkpoint, args.gain, args.throttle_cap)
+    return EXPERT if args.driver == "expert" else {**CONSTANT, "throttle": args.constant_throttle}
 
 
 def summary_line(name: str, m: dict) -> str:
-    return (f"{name:10s} episodes {m['episodes']:3d} | time to failure mean {m['mean_time_to_failure_s']:6.1f} s "
-            f"median {m['median_time_to_failure_s']:6.1f} s | autonomy {m['autonomy_percent']:5.1f} % | "
-            f"collisions {m['collisions']:3d} departures {m['lane_departures']:3d} | "
-            f"|lat| {m['mean_abs_lateral_offset_m']:.2f} m | {m['fps']:5.1f} FPS | "
-            f"latency p50 {m['model_latency_ms_p50']:.2f} ms")
+    from ..stats import summarise
+    s = summarise(m)
+    return (f"{name:18s} episodes {m['episodes']:3d} | median time to failure {s['median_time_to_failure_s']} | "
+            f"autonomy {s['autonomy_percent']} | collisions {m['collisions']:3d} departures {m['lane_departures']:3d}"
+            f" | |lat| {m['mean_abs_lateral_offset_m']:.2f} m | {m['fps']:5.1f} FPS")
 
 
 def run(args) -> int:
     from pathlib import Path
 
-    from ..backends import make_backend
-    from ..evaluate import evaluate, finite_json, load_scenario_config
+    from ..evaluate import finite_json
     from ..files import atomic_write_json
     from ..presets import get_preset
-    preset = get_preset(args.preset)
-    scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
-    duration = args.duration or scenario.pop("duration", None) or preset.eval_seconds
-    episodes = args.episodes or preset.eval_episodes
+    preset = get_preset(args.preset, eval_episodes=args.episodes, eval_seconds=args.duration)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
-    driver = make_driver(args)
-    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
-    metrics = evaluate(driver, backend, episodes=episodes, seed=args.seed, duration=duration,
-                       progress=not args.no_progress)
-    name = getattr(driver, "kind", None) or driver.name
-    result = {"drivers": {name: metrics},
-              "settings": {"preset": preset.name, "episodes": episodes, "seed": args.seed, "duration_s": duration,
-                           "scenario": scenario, "view": args.view, "checkpoint": args.checkpoint,
-                           "steering_gain": args.gain, "throttle_cap": args.throttle_cap}}
+    result = run_suite(args, preset) if args.suite else run_scenario(args, preset)
     atomic_write_json(out, finite_json(result))
-    print(summary_line(name, metrics))
     print(f"metrics written to {out}")
     return 0
+
+
+def run_suite(args, preset) -> dict:
+    from ..benchmark import run_suite as suite
+    if args.scenario_config:
+        raise SystemExit("e2e-course evaluate: error: --suite runs the levels' own scenarios; "
+                         "leave out --scenario-config (or evaluate one scenario without --suite)")
+    name = _name(args)
+    result = suite({name: driver_spec(args)}, args.suite, preset, None, args.view, args.workers,
+                   not args.no_progress, print)
+    for level, res in result["levels"].items():
+        print(f"{level:9s} " + summary_line(name, res["drivers"][name]))
+    return result
+
+
+def run_scenario(args, preset) -> dict:
+    import json
+
+    from ..backends import make_backend
+    from ..evaluate import evaluate, load_scenario_config
+    scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
+    duration = scenario.pop("duration", None) if not args.duration else None
+    duration = args.duration or duration or preset.eval_seconds
+    driver = make_driver(args)
+    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
+    metrics = evaluate(driver, backend, episodes=preset.eval_episodes, seed=args.seed, duration=duration,
+                       progress=not args.no_progress)
+    name = _name(args)
+    print(summary_line(name, metrics))
+    level = "scenario " + json.dumps(scenario, sort_keys=True)
+    return {"drivers": {name: metrics}, "level": level,
+            "settings": {"preset": preset.name, "episodes": preset.eval_episodes, "seed": args.seed,
+                         "duration_s": duration, "scenario": scenario, "view": args.view,
+                         "checkpoint": args.checkpoint, "steering_gain": args.gain, "throttle_cap": args.throttle_cap}}
+
+
+def _name(args) -> str:
+    if args.checkpoint:
+        from ..checkpoint import load_checkpoint
+        return load_checkpoint(args.checkpoint)["meta"]["model_kind"]
+    return args.driver

@@ -13,7 +13,8 @@ def add_arguments(p) -> None:
                    help="train VGG-19 with random frozen convs when ImageNet weights are missing (loudly noted)")
     p.add_argument("--suite", default="standard", metavar="LEVELS",
                    help="benchmark levels: a suite name (standard) or a comma list such as cruise,lag")
-    p.add_argument("--workers", type=int, default=1, help="evaluation worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="evaluation worker processes (default: one per CPU core, at most 4)")
     add_view(p)
     add_inference(p)
     add_progress(p)

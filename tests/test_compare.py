@@ -1,0 +1,35 @@
+"""evaluate --suite and compare: paired differences on the same seeds, refused across levels or seeds."""
+import json
+
+from e2e_course.cli import main
+
+
+def test_suite_evaluation_and_paired_compare(tmp_path, capsys):
+    common = ["--suite", "cruise,unseen", "--preset", "quick", "--episodes", "3", "--duration", "3", "--no-progress"]
+    assert main(["evaluate", "--driver", "constant", *common, "--json", str(tmp_path / "c.json")]) == 0
+    assert main(["evaluate", "--driver", "expert", *common, "--json", str(tmp_path / "e.json")]) == 0
+    suite = json.loads((tmp_path / "e.json").read_text())
+    assert set(suite["levels"]) == {"cruise", "unseen"}
+    expert = suite["levels"]["unseen"]["drivers"]["expert"]
+    assert expert["level"] == "unseen" and [e["seed"] for e in expert["per_episode"]] == [15000, 15001, 15002]
+    capsys.readouterr()
+    assert main(["compare", str(tmp_path / "e.json"), str(tmp_path / "e.json")]) == 0
+    out = capsys.readouterr().out
+    assert out.count("no measurable difference") == 4 and "level cruise" in out and "level unseen" in out
+
+
+def test_compare_refuses_other_levels_or_seeds(tmp_path, capsys):
+    one = ["--preset", "quick", "--episodes", "2", "--duration", "2", "--no-progress"]
+    assert main(["evaluate", "--driver", "expert", *one, "--json", str(tmp_path / "a.json")]) == 0
+    assert main(["evaluate", "--driver", "expert", *one, "--seed", "10100", "--json", str(tmp_path / "b.json")]) == 0
+    assert main(["evaluate", "--driver", "expert", *one, "--scenario-config", '{"lanes_count": 3}',
+                 "--json", str(tmp_path / "c.json")]) == 0
+    capsys.readouterr()
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 2
+    assert "different seeds" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "c.json")]) == 2
+    assert "different levels" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "missing.json")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["evaluate", "--driver", "expert", "--suite", "cruise,rain", "--json", str(tmp_path / "x.json")]) == 2
+    assert "unknown level 'rain'; levels: cruise, traffic" in capsys.readouterr().err
