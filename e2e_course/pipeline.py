@@ -82,7 +82,8 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
 
 def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, allow_random_init: bool = False,
                  gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, levels="standard",
-                 view: str = DEFAULT_VIEW, workers: int | None = None, progress: bool = True, log=print) -> dict:
+                 view: str = DEFAULT_VIEW, workers: int | None = None, iterations: int = 0, ways=("mix", "dagger"),
+                 iteration_levels="cruise,traffic,curves", progress: bool = True, log=print) -> dict:
     """Run (or resume) every stage; returns the combined results and writes ``out/report.md``.
     ``workers``: evaluation processes (default: one per CPU core, at most 4)."""
     import os
@@ -122,6 +123,13 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     histories = {k: t["history"] for k, t in training.items()}
     report = write_report(out, info, training, histories, suite, first_traces(suite), diag, notes, labels)
     log(f"      {report}")
+    if iterations:
+        from .iterate import run_iterations
+        log(f"[+] Fig. 9 over {iterations} rounds of data iteration ({', '.join(ways)})")
+        base = {k: t["checkpoint"] for k, t in training.items() if k != "vgg19"}
+        combined["iterations"] = run_iterations(out, base, iterations, ways, p, iteration_levels, seed, view,
+                                                workers, progress, log)
+        log(f"      {out / 'iterations' / 'report.md'}")
     return combined
 
 

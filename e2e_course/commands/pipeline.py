@@ -15,6 +15,11 @@ def add_arguments(p) -> None:
                    help="benchmark levels: a suite name (standard) or a comma list such as cruise,lag")
     p.add_argument("--workers", type=int, default=None,
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
+    p.add_argument("--iterations", type=int, default=0, metavar="K",
+                   help="then K rounds of improving the data, the paper's Fig. 9 (default 0)")
+    p.add_argument("--ways", default="mix,dagger", help="how rounds improve the data: mix (the paper's strategy "
+                                                        "re-tuning), dagger, or both (default)")
+    p.add_argument("--iteration-levels", default="cruise,traffic,curves", help="levels each round is scored on")
     add_view(p)
     add_inference(p)
     add_progress(p)
@@ -26,5 +31,15 @@ def run(args) -> int:
     preset = get_preset(args.preset)
     run_pipeline(args.out or f"runs/{preset.name}", preset=preset, seed=args.seed, weights=args.weights,
                  allow_random_init=args.allow_random_init, gain=args.gain, throttle_cap=args.throttle_cap,
-                 levels=args.suite, view=args.view, workers=args.workers, progress=not args.no_progress)
+                 levels=args.suite, view=args.view, workers=args.workers, iterations=args.iterations,
+                 ways=_ways(args.ways), iteration_levels=args.iteration_levels, progress=not args.no_progress)
     return 0
+
+
+def _ways(text: str) -> tuple:
+    from ..iterate import WAYS
+    ways = tuple(w.strip() for w in text.split(",") if w.strip())
+    bad = [w for w in ways if w not in WAYS]
+    if bad or not ways:
+        raise SystemExit(f"e2e-course pipeline: error: --ways {text!r}: expected some of {', '.join(WAYS)}")
+    return ways

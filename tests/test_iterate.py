@@ -1,0 +1,44 @@
+"""Fig. 9 over data iterations: both ways run, keep every round and resume."""
+import json
+from dataclasses import replace
+
+import pytest
+import torch
+
+from e2e_course import presets
+from e2e_course.collect import collect
+from e2e_course.dataset import open_dataset
+from e2e_course.iterate import run_iterations
+from e2e_course.pipeline import train_one
+
+
+@pytest.fixture
+def base(tmp_path, monkeypatch):
+    monkeypatch.setenv("E2E_COURSE_CACHE", str(tmp_path / "cache"))
+    torch.set_num_threads(1)
+    p = replace(presets.PRESETS["quick"], collect_frames=120, episode_seconds=4, train_frames=80, val_frames=30,
+                epochs=1, batch_size=32, eval_episodes=2, eval_seconds=2, vehicles_count=4)
+    collect(tmp_path / "data", frames=p.collect_frames, preset=p, progress=False)
+    done = train_one(tmp_path / "data", "pilotnet", tmp_path / "pilotnet", p, 0, None, False, False, lambda m: None)
+    return p, {"pilotnet": done["checkpoint"]}
+
+
+def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
+    p, models = base
+    logs = []
+    fig = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs.append)
+    assert set(fig["rounds"]) == {"mix/pilotnet", "dagger/pilotnet"}
+    assert all(len(v) == 2 for v in fig["rounds"].values())          # round 0 and round 1
+    assert fig["notes"][0].startswith("mix round 1:")
+    root = tmp_path / "iterations"
+    mix_data = open_dataset(root / "mix" / "round-1" / "data")
+    dagger = open_dataset(root / "dagger" / "round-1" / "pilotnet-data")
+    assert len(mix_data) == 60 and len(dagger) == 60 and set(dagger.strategies) == {"dagger"}
+    assert dagger.manifest["settings"]["beta"] == 0.5
+    hist = json.loads((root / "dagger" / "round-1" / "pilotnet" / "history.json").read_text())
+    assert hist["info"]["train_frames"] > 0 and len(hist["info"]["dataset"]) > 0
+    assert (root / "fig9.png").read_bytes()[:4] == b"\x89PNG" and "round 1" in (root / "report.md").read_text()
+    logs2 = []
+    again = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs2.append)
+    assert again["rounds"] == fig["rounds"]
+    assert sum("done earlier" in line for line in logs2) == 2          # both rounds' trainings kept
