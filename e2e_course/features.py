@@ -178,13 +178,30 @@ def cached_features(ds, features, config, weights_identity: str, variants=("orig
     for variant in variants:
         idx = None if variant == "original" else subset
         t0 = time.perf_counter()
-        arr, path, hit = _variant(ds, features, config, weights_identity, variant, idx, cache_dir, batch_size,
-                                  device, progress, log, net, dark_range)
+        found = [_variant(part, features, config, weights_identity, variant, local, cache_dir, batch_size, device,
+                          progress, log, net, dark_range) for part, local in _parts(ds, idx)]
+        hit = all(f[2] for f in found)
         fs.seconds += 0.0 if hit else time.perf_counter() - t0
-        fs.arrays[variant], fs.index[variant], fs.paths[variant], fs.hits[variant] = arr, idx, path, hit
+        arr = found[0][0] if len(found) == 1 else np.concatenate([f[0] for f in found])
+        fs.arrays[variant], fs.index[variant], fs.paths[variant], fs.hits[variant] = arr, idx, found[0][1], hit
     if log:
         log(fs.report())
     return fs
+
+
+def _parts(ds, idx):
+    """(dataset of one folder, its local frame subset) for each folder of ``ds``: each folder's
+    features are cached on their own, so a dataset that grows by a folder computes only the new one."""
+    if len(ds.roots) == 1:
+        return [(ds, idx)]
+    from .dataset import open_dataset
+    out, start = [], 0
+    for root in ds.roots:
+        part = open_dataset(root)
+        local = None if idx is None else idx[(idx >= start) & (idx < start + len(part))] - start
+        out.append((part, local))
+        start += len(part)
+    return out
 
 
 def _variant(ds, features, config, weights_identity, variant, idx, cache_dir: Path, batch_size, device, progress,

@@ -88,3 +88,19 @@ def test_variant_labels_and_errors(ds, tmp_path):
     with pytest.raises(FeatureCacheError, match="unknown feature variant 'mirror'"):
         cached_features(ds, stand_in(), config_for_dataset(ds), "w", variants=("mirror",), cache_dir=tmp_path,
                         log=None)
+
+
+def test_a_dataset_of_two_folders_caches_each_folder_on_its_own(tmp_path):
+    from e2e_course.dataset import open_dataset
+    a, b = record(tmp_path / "a", 2), record(tmp_path / "b", 2)
+    cfg, c = config_for_dataset(a), tmp_path / "c"
+    alone = cached_features(a, stand_in(), cfg, "w", cache_dir=c, progress=False, log=None)
+    both = open_dataset([a.root, b.root])
+    train = np.array([1, 3, 11, 14])                    # two frames of each folder (a has 10 frames)
+    fs = cached_features(both, stand_in(), cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
+    assert fs.arrays["original"].shape[0] == len(both)
+    np.testing.assert_array_equal(fs.arrays["original"][:len(a)], alone.arrays["original"])
+    np.testing.assert_array_equal(fs.get("flip", [11, 14]), cached_features(
+        b, stand_in(), cfg, "w", cache_dir=c, augment_indices=[1, 4], progress=False, log=None).arrays["flip"])
+    again = cached_features(both, stand_in(), cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
+    assert again.all_hit
