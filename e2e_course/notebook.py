@@ -1,9 +1,17 @@
-"""Notebook set-up in one call (every notebook's first cell)."""
+"""What every notebook does first, and the one run folder the notebooks share (notebook 00).
+
+``setup_notebook(seed)`` seeds Python, NumPy and torch, sets plot defaults and prints the preset.
+The notebooks 01-06 and ``e2e-course pipeline`` read and write one folder per preset,
+``runs/<preset>/`` at the top of the course: 01's recording is what 02 balances and 03 trains on,
+04 and 06 use 03's checkpoints. Each notebook can still start alone: :func:`ensure_data` and
+:func:`ensure_model` record or train what is missing and reuse what is there.
+"""
 from __future__ import annotations
 
 import os
 import platform
 import random
+from pathlib import Path
 
 import numpy as np
 
@@ -21,7 +29,7 @@ def seed_everything(seed: int) -> None:
 
 
 def setup_notebook(seed: int = 0, quiet: bool = False):
-    """Seed everything, set plot defaults, print device and versions; returns the active preset."""
+    """Seed everything, set plot defaults, print versions and the preset; returns the active preset."""
     seed_everything(seed)
     import matplotlib
     if not _in_notebook() and "MPLBACKEND" not in os.environ and not os.environ.get("DISPLAY"):
@@ -37,8 +45,52 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
         device = "cuda (" + torch.cuda.get_device_name(0) + ")" if torch.cuda.is_available() else "cpu"
         print(f"e2e_course {__version__} | python {platform.python_version()} | torch {torch.__version__} "
               f"| device {device}")
-        print(f"preset: {preset.name} (set E2E_COURSE_PRESET=quick|laptop|paper) | seed {seed}")
+        print(f"preset: {preset.name} (set E2E_COURSE_PRESET=quick|laptop|paper) | seed {seed} | "
+              f"run folder: runs/{preset.name}/")
     return preset
+
+
+def course_root(start=None) -> Path:
+    """The folder that holds the course's ``notebooks/`` (the clone's top), else the current folder."""
+    here = Path(start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        if (folder / "notebooks").is_dir() and (folder / "pyproject.toml").is_file():
+            return folder
+    return here
+
+
+def run_folder(preset=None) -> Path:
+    """``runs/<preset>/`` at the top of the course, created if missing."""
+    folder = course_root() / "runs" / get_preset(preset).name
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def shown(path) -> str:
+    """A path as a notebook prints it: relative to the course's top, never the machine's absolute path."""
+    path, root = Path(path).resolve(), course_root()
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return path.name
+
+
+def ensure_data(preset=None, seed: int = 0) -> Path:
+    """The run folder's expert dataset (``runs/<preset>/data``), recorded if missing (resumes a partial one)."""
+    from .collect import collect
+    p = get_preset(preset)
+    data = run_folder(p) / "data"
+    collect(data, preset=p, seed=seed, progress=False)
+    return data
+
+
+def ensure_model(kind: str, preset=None, seed: int = 0, allow_random_init: bool = False) -> Path:
+    """``runs/<preset>/<kind>/best.pt``, trained on :func:`ensure_data` if missing (resumes a partial run)."""
+    from .pipeline import train_one
+    p = get_preset(preset)
+    data = ensure_data(p, seed)
+    done = train_one(data, kind, run_folder(p) / kind, p, seed, None, allow_random_init, False, lambda m: None)
+    return Path(done["checkpoint"])
 
 
 def _in_notebook() -> bool:

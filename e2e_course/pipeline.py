@@ -44,7 +44,7 @@ def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_
     done = _done(run_dir / "pipeline_done.json")
     if done is not None:
         log(f"[2/5] train {kind}: done earlier (best epoch {done['best_epoch']}), skipped")
-        return done
+        return {**done, "checkpoint": str(run_dir / "best.pt")}       # wherever the run folder is now
     log(f"[2/5] train {kind} -> {run_dir}")
     r = train(data, kind, run_dir, preset=preset, resume=(run_dir / "last.pt").exists(), seed=seed,
               weights=weights if kind == "vgg19" else None, allow_random_init=allow_random_init, progress=progress,

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from e2e_course import exercises_gta as ex
+from e2e_course.exercises import gta as ex
 from e2e_course.gta.gamepad import PadMapping
 
 
