@@ -1,21 +1,24 @@
-"""Collection speed, side by side in one run (issue 2; notebook 01 quotes it).
+"""Collection speed, side by side in one run (notebook 00 quotes it).
 
-    nice python bench/collect.py [--steps 120] [--rounds 4] [--vehicles 20] [--view heading]
+    nice python bench/collect.py [--steps 300] [--rounds 4] [--vehicles 20] [--view dashcam] [--workers 2]
 
-On the course scenario, same config and resolution for all four:
+On the course scenario, same config for all four:
 
-1. bare: highway-env alone, ``env.step`` + ``env.render`` with a constant action (the env the
-   backend builds, so the render size and traffic are identical);
-2. backend: ``HighwayBackend.step`` = the same plus driving status and our camera
-   (rotation about the ego + resize to 232x66), constant controls;
+1. bare: highway-env stepping alone with a constant action (for the top-down views also its
+   pygame render, which those frames are made from; the dashcam does not need it);
+2. backend: ``HighwayBackend.step`` = the same plus driving status and the camera frame
+   (the dashcam renderer, or the top-down rotation and resize), constant controls;
 3. expert: the closed loop, ``run_episode`` with the scripted expert, nothing written (its
    braking strategy adds cars ahead, so traffic differs a little from the constant action);
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
    fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed.
 
 Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
-reversed every other round) so that a noisy machine affects each alike; the table shows medians
+reversed every other round) so that a busy machine affects each alike; the table shows medians
 of wall-clock and of CPU-time rates. Target: recorded >= 0.9 x bare.
+
+``--workers N`` then times ``collect`` of the same number of frames with 1 and with N simulator
+processes (same run, alternating), and projects the paper preset's 85,000 frames on 8 cores.
 """
 from __future__ import annotations
 
@@ -49,15 +52,23 @@ class Clock:
         self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
 
 
-def bare(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
-    env = backend.env
-    env.reset(seed=seed)
-    action = backend.action_for(CONSTANT)
+def bare(backend: HighwayBackend, steps: int, seed: int, render: bool | None = None) -> tuple[float, float]:
+    """highway-env stepping alone; ``render``: also its own pygame top-down render (default: only
+    for the top-down views, whose frames are made from it)."""
+    task = backend.task
+    backend.reset(seed=seed)
+    action = task._sim_action(backend.action_for(CONSTANT))
+    render = backend.view != "dashcam" if render is None else render
     with Clock() as c:
         for _ in range(steps):
-            env.step(action)
-            env.render()
+            task.sim.step(action)
+            if render:
+                task.sim.render()
     return steps / c.wall, steps / c.cpu
+
+
+def bare_rendered(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
+    return bare(backend, steps, seed, render=True)
 
 
 def with_camera(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
@@ -110,8 +121,10 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=300, help="steps per run (15 per simulated second)")
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
-    ap.add_argument("--view", default="heading", choices=["heading", "world"])
+    ap.add_argument("--view", default="dashcam", choices=["dashcam", "heading", "world"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=0, help="also compare collect() with 1 and N processes")
+    ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the worker comparison")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*share an object.*")   # gymnasium's checker, about info dicts
 
@@ -119,6 +132,8 @@ def main(argv=None) -> None:
     scenario = {"vehicles_count": args.vehicles, "start_station": 150.0, "initial_lane_id": 1}
     backend = HighwayBackend(scenario=scenario, view=args.view)
     modes = {"bare": bare, "backend": with_camera, "expert": expert_loop, "recorded": recorded}
+    if args.view == "dashcam":
+        modes["rendered"] = bare_rendered
     wall = {k: [] for k in modes}
     cpu = {k: [] for k in modes}
     sizes = []
@@ -143,20 +158,52 @@ def main(argv=None) -> None:
     print("medians; wall = steps / elapsed s, CPU = steps / CPU s of this process")
     print(f"| {'what':46s} | {'wall /s':>8s} | {'x bare':>6s} | {'CPU /s':>8s} | {'x bare':>6s} |")
     print(f"| {'-' * 46} | {'-' * 7}: | {'-' * 5}: | {'-' * 7}: | {'-' * 5}: |")
-    rows = [("bare highway-env: env.step + env.render", "bare"),
-            ("backend: + status + camera (rotate, resize)", "backend"),
+    rows = [("bare highway-env: step" + (" + render" if args.view != "dashcam" else ""), "bare"),
+            (f"backend: + status + {args.view} frame", "backend"),
             ("loop: + expert (run_episode, nothing written)", "expert"),
             ("recorded: + DatasetRecorder to disk", "recorded")]
+    if "rendered" in modes:
+        rows.append(("bare highway-env: step + its top-down render", "rendered"))
     for label, k in rows:
         print(f"| {label:46s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")
     ratio = w["recorded"] / w["bare"]
     print()
     print(f"recorded / bare (wall) = {ratio:.2f}, (CPU) = {c['recorded'] / c['bare']:.2f}; "
           f"target >= 0.9: {'met' if ratio >= 0.9 else 'NOT met'}")
+    if "rendered" in modes:
+        print(f"recorded dashcam / bare highway-env with its own render (the cheapest way it makes any frame): "
+              f"wall {w['recorded'] / w['rendered']:.2f}, CPU {c['recorded'] / c['rendered']:.2f}")
     print(f"bytes per frame on disk: {per_frame:,.0f} (frame {h}x{wd}x{ch} = {h * wd * ch:,} bytes + labels, "
           "metadata, .npy headers, manifest)")
     print(f"projected {PAPER_FRAMES:,} frames: {per_frame * PAPER_FRAMES / 1e9:.2f} GB on disk, "
           f"about {PAPER_FRAMES / w['recorded'] / 60:.0f} min to record at {w['recorded']:.0f} frames/s")
+    if args.workers > 1:
+        compare_workers(args)
+
+
+def compare_workers(args) -> None:
+    """collect() of the same frames with 1 and with N processes, alternating, medians of 2 rounds."""
+    import os
+
+    from e2e_course.collect import collect
+    rates = {1: [], args.workers: []}
+    for r in range(2):
+        for n in ((1, args.workers) if r % 2 == 0 else (args.workers, 1)):
+            out = Path(tempfile.mkdtemp(prefix="e2e-bench-workers-")) / "ds"
+            with Clock() as c:
+                collect(out, frames=args.frames, workers=n, preset="laptop", view=args.view, progress=False,
+                        scenario={"vehicles_count": args.vehicles})
+            shutil.rmtree(out.parent, ignore_errors=True)
+            rates[n].append(args.frames / c.wall)
+    one, many = statistics.median(rates[1]), statistics.median(rates[args.workers])
+    cores = os.cpu_count() or 1
+    print()
+    print(f"collect() of {args.frames} frames ({args.view} view), {cores} cores here:")
+    print(f"| processes | frames/s | x 1 process |\n|---:|---:|---:|\n| 1 | {one:.1f} | 1.00 |\n"
+          f"| {args.workers} | {many:.1f} | {many / one:.2f} |")
+    per_core = many / min(args.workers, cores)
+    print(f"projected paper preset ({PAPER_FRAMES:,} frames) on 8 cores at {per_core:.0f} frames/s per process: "
+          f"about {PAPER_FRAMES / (8 * per_core) / 60:.0f} min (1 process: {PAPER_FRAMES / one / 60:.0f} min)")
 
 
 if __name__ == "__main__":

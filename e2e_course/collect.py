@@ -1,14 +1,16 @@
 """Record an expert dataset on the highway backend (``e2e-course collect``; notebook 01)."""
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 from tqdm.auto import tqdm
 
 from .backends import make_backend
 from .controls import STEERING_MAX, Controls
-from .dataset import DatasetError
+from .dataset import MANIFEST, DatasetError
 from .drivers.expert import WHEELBASE, ExpertDriver, parse_mix
 from .env import STEERING_RANGE
 from .loop import Observer, run_episode
@@ -81,18 +83,23 @@ class CollectResult:
 def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str | None = None,
             label_mode: str = "corrective", view: str = DEFAULT_VIEW, scenario: dict | None = None,
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
-            side_cameras: float | None = None, backend=None) -> CollectResult:
+            side_cameras: float | None = None, workers: int = 1, seed_stride: int = 1,
+            backend=None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
-    Episodes start on seeds ``seed, seed+1, ...`` (after the seeds already in ``out``) and
-    cycle through the start lanes, so no lane dominates. ``side_cameras=d`` also records the
-    same instants from cameras ``d`` m left and right (dashcam view), labelled by
-    :func:`side_camera_label`; they count towards ``frames``.
+    Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
+    ``out``) and cycle through the start lanes, so no lane dominates. ``side_cameras=d`` also
+    records the same instants from cameras ``d`` m left and right (dashcam view), labelled by
+    :func:`side_camera_label`; they count towards ``frames``. ``workers=N`` runs N simulator
+    processes (:func:`collect_parallel`).
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
     if frames <= 0:
         raise DatasetError(f"--frames must be a positive number of frames, got {frames}")
+    if workers > 1 or is_parts_dataset(out):
+        return collect_parallel(out, frames, max(workers, 1), seed, mix, p, label_mode, view, scenario,
+                                episode_seconds, progress, side_cameras)
     mix = parse_mix(mix)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
     shifts = (-float(side_cameras), float(side_cameras)) if side_cameras else ()
@@ -103,7 +110,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     observers = [recorder, SideCameraRecorder(recorder)] if shifts else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]
-    next_seed = max(seed, max(seeds) + 1) if seeds else seed
+    next_seed = max(seed, max(seeds) + seed_stride) if seeds else seed
     driver = ExpertDriver(mix=mix, label_mode=label_mode, seed=next_seed)
     for k, n in recorder.manifest["counts"]["per_strategy"].items():     # resume keeps the mix on target
         if k in driver.frames:
@@ -119,10 +126,90 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
                         duration=episode_seconds or p.episode_seconds, on_failure="stop",
                         should_stop=lambda: recorder.frames_recorded >= frames)
             episode += 1
-            next_seed += 1
+            next_seed += seed_stride
     finally:
         recorder.close()
         bar.close()
     m = recorder.manifest
     return CollectResult(str(out), m["counts"]["frames"], m["counts"]["frames"] - before, len(m["episodes"]),
                          m["collisions"], m["unintended_lane_departures"], dict(m["counts"]["per_strategy"]))
+
+
+# -- several simulator processes ---------------------------------------------------------------------
+def is_parts_dataset(out) -> bool:
+    """True for a folder written by :func:`collect_parallel` (its manifest lists worker folders)."""
+    path = Path(out) / MANIFEST
+    return path.is_file() and "parts" in json.loads(path.read_text())
+
+
+def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, label_mode: str, view: str, scenario,
+                     episode_seconds, progress: bool, side_cameras) -> CollectResult:
+    """N simulator processes record one dataset: worker ``k`` writes ``out/workers/wk`` (its own shards
+    and manifest, so an interrupted worker loses at most its last second) on seeds ``seed + k``,
+    ``seed + k + N``, ...; ``out/manifest.json`` lists the workers' folders, and every reader
+    (``open_dataset``, ``train --data``) reads them as one dataset. Running again resumes each worker."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    root = Path(out)
+    parts = _parts_manifest(root, workers)
+    shares = [frames // workers + (1 if k < frames % workers else 0) for k in range(workers)]
+    kw = dict(mix=mix, preset=preset, label_mode=label_mode, view=view, scenario=scenario,
+              episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        jobs = [pool.submit(collect, root / part, shares[k], seed + k, **kw) for k, part in enumerate(parts)]
+        _watch(jobs, root, parts, frames, progress)
+        results = [j.result() for j in jobs]
+    return CollectResult(str(out), sum(r.frames for r in results), sum(r.new_frames for r in results),
+                         sum(r.episodes for r in results), sum(r.collisions for r in results),
+                         sum(r.lane_departures for r in results), _sum_counts(r.per_strategy for r in results))
+
+
+def _parts_manifest(root: Path, workers: int) -> list[str]:
+    """The worker folders of ``root``, written (atomically) the first time; another worker count
+    than the dataset was started with is refused before anything is written."""
+    from .files import atomic_write_json
+    parts = [f"workers/w{k}" for k in range(workers)]
+    path = root / MANIFEST
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if "parts" not in old:
+            raise DatasetError(f"{root}: holds a dataset recorded by one process; collect into it without "
+                               "--workers, or choose another --out")
+        if old["parts"] != parts:
+            raise DatasetError(f"{root}: was collected with {len(old['parts'])} workers; pass --workers "
+                               f"{len(old['parts'])} to resume it")
+        return parts
+    if root.exists() and any(root.iterdir()):
+        raise DatasetError(f"{root}: folder is not empty and holds no dataset ({MANIFEST}); refusing to write into it")
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, {"parts": parts, "workers": workers, "note": "a dataset in worker folders; read it "
+                             "with open_dataset(this folder)"})
+    return parts
+
+
+def _watch(jobs, root: Path, parts: list, total: int, progress: bool) -> None:
+    """One progress bar over all workers, fed by their manifests (no messages between processes)."""
+    import time
+    bar = tqdm(total=total, desc=f"collect ({len(parts)} workers)", unit="frame", disable=not progress)
+    while not all(j.done() for j in jobs):
+        counts = [_frames_in(root / p) for p in parts]
+        bar.n = min(sum(counts), total)
+        bar.set_postfix_str(" ".join(f"w{k} {n}" for k, n in enumerate(counts)), refresh=True)
+        time.sleep(1.0)
+    bar.n = min(sum(_frames_in(root / p) for p in parts), total)
+    bar.close()
+
+
+def _frames_in(folder: Path) -> int:
+    try:
+        return int(json.loads((folder / MANIFEST).read_text())["counts"]["frames"])
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
+def _sum_counts(counts) -> dict:
+    total: dict = {}
+    for c in counts:
+        for k, n in c.items():
+            total[k] = total.get(k, 0) + n
+    return total

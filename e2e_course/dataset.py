@@ -188,8 +188,21 @@ def expand_folders(root) -> list:
         matches = sorted(glob.glob(text)) if any(c in text for c in "*?[") else [text]
         if not matches:
             raise DatasetError(f"{text}: no dataset folder matches this pattern")
-        out += [Path(m) for m in matches]
+        for m in map(Path, matches):
+            out += worker_folders(m) or [m]
     return out
+
+
+def worker_folders(root: Path) -> list:
+    """The worker folders of a dataset collected by several processes (``collect --workers``)."""
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        return []
+    try:
+        parts = json.loads(path.read_text()).get("parts")
+    except json.JSONDecodeError:
+        return []
+    return [Path(root) / p for p in parts if (Path(root) / p / MANIFEST).is_file()] if parts else []
 
 
 def merge_manifests(roots: list, manifests: list) -> dict:

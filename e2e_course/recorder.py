@@ -44,7 +44,8 @@ def prepare_folder(root: Path) -> None:
     """Create ``root/shards`` and check it can be written; refuse a non-empty non-dataset folder."""
     if root.exists() and not root.is_dir():
         raise DatasetError(f"{root}: exists and is not a folder")
-    if root.is_dir() and not (root / MANIFEST).exists() and any(p for p in root.iterdir() if not _empty_shards(p)):
+    if root.is_dir() and not (root / MANIFEST).exists() and \
+            any(p for p in root.iterdir() if not _empty_shards(p) and p.name != LOCK):
         raise DatasetError(f"{root}: folder is not empty and holds no dataset ({MANIFEST}); "
                            "refusing to write into it")
     try:
@@ -54,6 +55,46 @@ def prepare_folder(root: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise DatasetError(f"{root}: output folder cannot be written ({exc.strerror or exc})") from None
+
+
+LOCK = ".writer.lock"
+
+
+def acquire_writer_lock(root: Path) -> Path:
+    """A file that marks ``root`` as being written by this process; a second writer (another
+    collect, another worker given the same folder) is refused before it writes anything."""
+    lock = root / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pid = _lock_owner(lock)
+            if pid is not None and pid != os.getpid() and _alive(pid):
+                raise DatasetError(f"{root}: being written by another recording (process {pid}); wait for it "
+                                   "to finish or choose another --out") from None
+            lock.unlink(missing_ok=True)        # left by a run that died: take it over
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    raise DatasetError(f"{root}: cannot take the writer lock {lock}")
+
+
+def _lock_owner(lock: Path) -> int | None:
+    try:
+        return int(lock.read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _empty_shards(path: Path) -> bool:
@@ -179,6 +220,7 @@ class DatasetRecorder(Observer):
         self.flush_every = max(1, int(round(fps * flush_seconds)))
         self.shard_frames = shard_frames
         prepare_folder(self.root)
+        self._lock = acquire_writer_lock(self.root)
         view = (extra or {}).get("view")
         if (self.root / MANIFEST).exists():
             self.manifest = resume_manifest(self.root, backend, self.frame_shape, view)
@@ -246,11 +288,16 @@ class DatasetRecorder(Observer):
             self.flush()
 
     def episode_end(self, summary) -> None:
-        self.close()
-
-    def close(self) -> None:
         self.flush()
         self.compact()
+
+    def close(self) -> None:
+        """Write what is buffered and let other recordings use the folder."""
+        self.flush()
+        self.compact()
+        if self._lock is not None:
+            self._lock.unlink(missing_ok=True)
+            self._lock = None
 
     # -- writing ------------------------------------------------------------------------
     def flush(self) -> None:

@@ -20,6 +20,7 @@ from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.lane import CircularLane, LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.objects import Landmark
 
 from .errors import CourseError
 
@@ -208,6 +209,34 @@ def course_plan(cycles: int = 5, lead_in: float = 300.0, curves: bool = True, ra
     return [p if p[0] == "S" else (p[0], p[1] * radius_scale, p[2]) for p in plan]
 
 
+class CourseRoad(Road):
+    """highway-env's Road, with the nearest vehicles ahead and behind looked up among the cars near
+    the lane's segment only. highway-env scans every vehicle for every vehicle at every step; a
+    car outside the segment's x-range (plus 25 m) can never be on the lane, so leaving it out
+    gives the same answer (a test compares both) at a fraction of the cost."""
+
+    def neighbour_vehicles(self, vehicle, lane_index=None):
+        net = self.network
+        lane_index = lane_index or vehicle.lane_index
+        if not lane_index or self.neighbour_vehicles_connected_lanes or not hasattr(net, "segment_of"):
+            return super().neighbour_vehicles(vehicle, lane_index)
+        lo, hi = net.x_ranges[net.segment_of(lane_index)]
+        lane = net.get_lane(lane_index)
+        s = lane.local_coordinates(vehicle.position)[0]
+        s_front = s_rear = v_front = v_rear = None
+        for v in self.vehicles + self.objects:
+            if v is vehicle or not lo - 25.0 <= v.position[0] <= hi + 25.0 or isinstance(v, Landmark):
+                continue
+            s_v, lat_v = lane.local_coordinates(v.position)
+            if not lane.on_lane(v.position, s_v, lat_v, margin=1):
+                continue
+            if s <= s_v and (s_front is None or s_v <= s_front):
+                s_front, v_front = s_v, v
+            if s_v < s and (s_rear is None or s_v > s_rear):
+                s_rear, v_rear = s_v, v
+        return v_front, v_rear
+
+
 def build_course(lanes: int = 4, cycles: int = 5, lane_width: float = 4.0, lead_in: float = 300.0,
                  curves: bool = True, speed_limit: float = 30.0, radius_scale: float = 1.0,
                  s_bends: bool = False) -> CourseRoadNetwork:
@@ -284,7 +313,7 @@ class CourseHighwayEnv(HighwayEnv):
         c = self.config
         net = build_course(c["lanes_count"], c["course_cycles"], c["lane_width"], curves=c["curves"],
                            radius_scale=c["curve_radius_scale"], s_bends=c["s_bends"])
-        self.road = Road(network=net, np_random=self.np_random, record_history=self.config["show_trajectories"])
+        self.road = CourseRoad(network=net, np_random=self.np_random, record_history=self.config["show_trajectories"])
 
     def _create_vehicles(self) -> None:
         self._slowed: list = []
