@@ -63,7 +63,7 @@ def synthetic_dataset(root: Path, frames: int):
 def pipeline_rate(ds, batches: int, batch_size: int, workers: int) -> float:
     idx, _ = balance_dataset(ds, seed=0)
     loader = make_loader(ds, idx, augment=Augmenter(), batch_size=batch_size, num_workers=workers,
-                         persistent_workers=workers > 0, drop_last=True)
+                         persistent_workers=workers > 0)
     it = iter(loader)
     next(it)                                        # worker start-up is not throughput
     n, t0 = 0, time.perf_counter()

@@ -8,13 +8,14 @@ reads frames from the memory-mapped shards, augments on the fly, then calls the 
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, get_worker_info
+from torch.utils.data import DataLoader, Dataset
 
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .dataset import DrivingDataset, open_dataset
@@ -123,11 +124,10 @@ class FrameDataset(Dataset):
         self.config.crop_box(ds.frame_shape)          # a crop outside the frame fails here, not in a worker
         self.augment = augment
         self.seed = seed
-        self._rng, self._rng_key = None, None
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_ds"], state["_rng"], state["_rng_key"] = None, None, None
+        state["_ds"] = None
         return state
 
     @property
@@ -135,14 +135,6 @@ class FrameDataset(Dataset):
         if self._ds is None:
             self._ds = open_dataset(self.roots)
         return self._ds
-
-    def _generator(self) -> np.random.Generator:
-        # main process: one stream from `seed`; each worker: torch's per-worker seed
-        info = get_worker_info()
-        key = self.seed if info is None else info.seed
-        if key != self._rng_key:
-            self._rng, self._rng_key = np.random.default_rng(key), key
-        return self._rng
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -154,8 +146,8 @@ class FrameDataset(Dataset):
         if frame.dtype != np.uint8 or frame.shape != tuple(ds.frame_shape):
             raise DataError(f"{_where(ds, i)}: frame {frame.dtype} {frame.shape}, expected uint8 {tuple(ds.frame_shape)}")
         controls = ds.controls[i]
-        if self.augment is not None:
-            frame, controls = self.augment(frame, controls, self._generator())
+        if self.augment is not None:     # one stream per item: the same draws in any worker or process
+            frame, controls = self.augment(frame, controls, np.random.default_rng([self.seed, k]))
         y = torch.tensor([controls[0] / STEERING_MAX, controls[1] / THROTTLE_MAX], dtype=torch.float32)
         return preprocess(frame, self.config), y
 
@@ -167,19 +159,42 @@ def collate(samples):
     return torch.from_numpy(x), torch.from_numpy(y)
 
 
+class RankBatches:
+    """The batches of one process of a distributed run: every process draws the same global
+    batches (same seed), and process ``rank`` of ``world`` takes items ``rank, rank + world, ...``
+    of each, so together they see exactly what one process would."""
+
+    def __init__(self, n: int, batch_size: int, shuffle: bool, seed: int, rank: int, world: int):
+        self.n, self.batch_size, self.shuffle, self.seed, self.rank, self.world = n, batch_size, shuffle, seed, rank, world
+
+    def __iter__(self):
+        order = torch.randperm(self.n, generator=torch.Generator().manual_seed(self.seed)).tolist() \
+            if self.shuffle else list(range(self.n))
+        for s in range(0, self.n, self.batch_size):
+            batch = order[s:s + self.batch_size]
+            if len(batch) >= self.world:        # every process gets a share, so all take the same steps
+                yield batch[self.rank::self.world]
+
+    def __len__(self) -> int:
+        return math.ceil(self.n / self.batch_size)
+
+
 def make_loader(data, indices=None, config: PreprocessConfig | None = None, augment=None, batch_size: int = 128,
                 shuffle: bool = True, num_workers: int = 0, seed: int = 0, persistent_workers: bool = False,
-                drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
+                pin_memory: bool = False, rank: int = 0, world: int = 1) -> DataLoader:
     """A DataLoader over a :class:`FrameDataset` (built from ``data`` unless it is one).
 
     Workers use the ``spawn`` start method, which works the same in notebooks, on Linux and
     on Windows; ``num_workers=0`` (default) reads in the main process, best for small data.
+    ``rank``/``world``: this process's share of each batch in a distributed run (:class:`RankBatches`).
     """
     fd = data if isinstance(data, FrameDataset) else FrameDataset(data, indices, config, augment, seed)
-    if num_workers < 0 or num_workers > (os.cpu_count() or 1) * 4:
-        raise DataError(f"num_workers={num_workers} is not sensible on this machine ({os.cpu_count()} cores)")
+    cores = os.cpu_count() or 1
+    if num_workers < 0 or num_workers > cores * 4:
+        raise DataError(f"num_workers={num_workers}: expected 0 .. {cores * 4} ({cores} CPU cores)")
     kw = {}
     if num_workers > 0:
         kw = {"multiprocessing_context": "spawn", "persistent_workers": persistent_workers}
-    return DataLoader(fd, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers, drop_last=drop_last,
-                      pin_memory=pin_memory, collate_fn=collate, generator=torch.Generator().manual_seed(seed), **kw)
+    batches = RankBatches(len(fd), batch_size, shuffle, seed, rank, world)
+    return DataLoader(fd, batch_sampler=batches, num_workers=num_workers, pin_memory=pin_memory, collate_fn=collate,
+                      **kw)

@@ -44,6 +44,7 @@ from .controls import STEERING_MAX, THROTTLE_MAX
 from .data import FrameDataset, make_loader, split_by_episode
 from .dataset import DrivingDataset, dataset_view, open_dataset
 from .device import pick_device
+from .distributed import Context, all_finite, barrier, context, start, stop, sum_all, wrap
 from .errors import CourseError
 from .files import atomic_write_bytes, atomic_write_json
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
@@ -177,15 +178,19 @@ class Inputs:
     cache_report: str | None = None
 
 
-def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device) -> Inputs:
+def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, ctx=Context()) -> Inputs:
     """Batches of pre-processed (and, for training, augmented) frames: the whole network trains."""
+    workers = config.num_workers if config.num_workers is not None else (4 if device.type == "cuda" else 0)
+    share = dict(rank=ctx.rank, world=ctx.world, pin_memory=device.type == "cuda")
+
     def epoch(e):
         fd = FrameDataset(ds, train_idx, pre, augmenter, seed=config.seed * 1000 + e)
         for x, y in make_loader(fd, batch_size=config.batch_size, shuffle=True, seed=config.seed * 1000 + e,
-                                num_workers=config.num_workers, pin_memory=device.type == "cuda"):
+                                num_workers=workers, **share):
             yield x.to(device, non_blocking=True), y.to(device, non_blocking=True)
 
-    val_loader = make_loader(FrameDataset(ds, val_idx, pre, None), batch_size=config.batch_size, shuffle=False)
+    val_loader = make_loader(FrameDataset(ds, val_idx, pre, None), batch_size=config.batch_size, shuffle=False,
+                             **share)
     return Inputs(model, epoch, lambda: ((x.to(device), y.to(device)) for x, y in val_loader),
                   math.ceil(len(train_idx) / config.batch_size))
 
@@ -193,8 +198,9 @@ def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainCon
 class FeatureBatches:
     """Batches of cached backbone features: each frame's variant drawn per epoch like the Augmenter."""
 
-    def __init__(self, fs, labels: np.ndarray, indices, variants_p: dict, batch_size: int, seed: int, device):
-        self.labels, self.indices = labels, np.asarray(indices)
+    def __init__(self, fs, labels: np.ndarray, indices, variants_p: dict, batch_size: int, seed: int, device,
+                 ctx=Context()):
+        self.labels, self.indices, self.ctx = labels, np.asarray(indices), ctx
         self.names = list(variants_p)
         p = np.asarray([variants_p[v] for v in self.names], np.float64)
         self.p = p / p.sum()
@@ -208,6 +214,9 @@ class FeatureBatches:
         choice = rng.choice(len(self.names), size=len(order), p=self.p) if shuffle else np.zeros(len(order), int)
         for s in range(0, len(order), self.batch_size):
             k, var = order[s:s + self.batch_size], choice[s:s + self.batch_size]
+            if len(k) < self.ctx.world:
+                continue
+            k, var = k[self.ctx.rank::self.ctx.world], var[self.ctx.rank::self.ctx.world]   # this process's share
             x = np.empty((len(k), *self.arrays[self.names[0]].shape[1:]), np.float32)
             y = self.labels[self.indices[k]].copy()
             for j, name in enumerate(self.names):
@@ -231,31 +240,35 @@ def variant_probabilities(variants, aug: Augmenter) -> dict:
 
 
 def feature_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, weights_info,
-                   cache_dir, progress, log) -> Inputs:
+                   cache_dir, progress, log, ctx=Context()) -> Inputs:
     """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
     from .features import cached_features
     if augmenter.p_shift > 0 or augmenter.p_shadow > 0:
         raise TrainError("cached features cover flip and darkening only; set feature_cache=False to train a "
                          "transfer model with shift or shadow augmentation")
+    if not ctx.main:
+        barrier(ctx)                   # rank 0 computes and writes the cache; the others then read it
     fs = cached_features(ds, model.features, pre, weights_info.identity, config.variants, cache_dir,
                          augment_indices=train_idx, device=device, progress=progress, log=log, net=config.model,
                          dark_range=augmenter.darken_range)
+    if ctx.main:
+        barrier(ctx)
     labels = (ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
     train_b = FeatureBatches(fs, labels, train_idx, variant_probabilities(config.variants, augmenter),
-                             config.batch_size, config.seed, device)
-    val_b = FeatureBatches(fs, labels, val_idx, {"original": 1.0}, config.batch_size, config.seed, device)
+                             config.batch_size, config.seed, device, ctx)
+    val_b = FeatureBatches(fs, labels, val_idx, {"original": 1.0}, config.batch_size, config.seed, device, ctx)
     return Inputs(model.head, train_b.epoch, lambda: val_b.epoch(0, shuffle=False), len(train_b),
                   fs.seconds, fs.report())
 
 
 # -- 5. and 6. one epoch, and the validation loss -------------------------------------------------
-def fit_epoch(forward, batches, optimizer) -> tuple[float, int]:
+def fit_epoch(forward, batches, optimizer, ctx=Context()) -> tuple[float, int]:
     """One pass over the training batches: MSE loss, backward, optimiser step.
     Returns (mean loss, frames seen); raises :class:`NonFiniteLoss` at the first NaN/inf loss."""
     total, count = 0.0, 0
     for b, (x, y) in enumerate(batches):
         loss = F.mse_loss(forward(x), y)
-        if not torch.isfinite(loss):
+        if not all_finite(loss, ctx):
             raise NonFiniteLoss(f"loss became {loss.item()} at batch {b} (try a lower learning rate)")
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -265,13 +278,14 @@ def fit_epoch(forward, batches, optimizer) -> tuple[float, int]:
 
 
 @torch.no_grad()
-def evaluate_loss(forward, batches) -> tuple[float, float, float]:
-    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches."""
+def evaluate_loss(forward, batches, ctx=Context()) -> tuple[float, float, float]:
+    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches (of all processes)."""
     se, n = torch.zeros(2, dtype=torch.float64), 0
     for x, y in batches:
         se += ((forward(x).float() - y) ** 2).sum(0).double().cpu()
         n += len(y)
-    mse = se / max(n, 1)
+    *sums, n = sum_all([*se.tolist(), n], ctx, "cpu")
+    mse = torch.tensor(sums, dtype=torch.float64) / max(n, 1)
     return float(mse.mean()), float(mse[0].sqrt()) * STEERING_MAX, float(mse[1].sqrt()) * THROTTLE_MAX
 
 
@@ -377,50 +391,64 @@ def _epoch_row(epoch, loss, count, train_s, val, val_s, wall) -> dict:
 
 def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs/pilotnet", preset=None,
           resume: bool = False, cache_dir=None, progress: bool = True, log=print, **overrides) -> TrainResult:
-    """Train ``model_kind`` on the dataset ``data`` (folder or opened) into ``out_dir``.
+    """Train ``model_kind`` on the dataset ``data`` (folder(s) or opened) into ``out_dir``.
 
     ``preset`` (a name, a :class:`~e2e_course.presets.Preset` or a whole :class:`TrainConfig`)
     gives the sizes; ``overrides`` are :class:`TrainConfig` fields (``epochs=6``, ``seed=1``,
     ``allow_random_init=True``, ``balance=None`` to switch balancing off, ...).
-    ``resume=True`` continues from ``out_dir/last.pt``.
+    ``resume=True`` continues from ``out_dir/last.pt``. Under ``torchrun`` the processes train
+    together (:mod:`e2e_course.distributed`); only rank 0 logs and writes.
     """
-    t_start = time.perf_counter()
+    t_start, ctx = time.perf_counter(), context()
+    log, progress = (log, progress) if ctx.main else (None, False)
     ds = data if isinstance(data, DrivingDataset) else open_dataset(data)
     cfg = (replace(preset, model=model_kind, **overrides) if isinstance(preset, TrainConfig)
            else TrainConfig.from_preset(preset, model=model_kind, **overrides))
-    run_dir, device = Path(out_dir), pick_device(cfg.device)
+    run_dir = Path(out_dir)
     if (run_dir / "last.pt").exists() and not resume:
         raise TrainError(f"{run_dir}: already holds a run (last.pt); pass --resume to continue it "
                          "or choose another --out")
-    pre = preprocess_for(cfg.model, ds, cfg.colour)
-    mhash = dataset_hash(ds.manifest)
+    device = start(ctx, pick_device(cfg.device))
+    try:
+        return _train(ds, cfg, run_dir, device, ctx, resume, cache_dir, progress, log, t_start)
+    finally:
+        stop(ctx)
+
+
+def _meta_common(cfg: TrainConfig, ds, weights_info, aug: Augmenter, cached: bool) -> dict:
+    """What every checkpoint of the run records besides the model and its validation loss."""
+    return dict(weights=weights_info.identity if weights_info else None, preset=cfg.preset,
+                weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
+                backbone_weights=weights_info.to_dict() if weights_info else None,
+                frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"),
+                view=dataset_view(ds.manifest), train_config=cfg.to_dict(), augmentations=augmentations(aug, cached),
+                capture=ds.manifest.get("settings", {}).get("capture"))
+
+
+def _train(ds, cfg: TrainConfig, run_dir: Path, device, ctx, resume, cache_dir, progress, log, t_start) -> TrainResult:
+    pre, mhash = preprocess_for(cfg.model, ds, cfg.colour), dataset_hash(ds.manifest)
     train_idx, val_idx, _ = prepare_indices(ds, cfg)
     aug = cfg.augment or Augmenter.for_view(dataset_view(ds.manifest))
     model, weights_info = build_model_for(cfg, log)
     model.to(device)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if ctx.main:
+        run_dir.mkdir(parents=True, exist_ok=True)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
     cached = is_transfer(cfg.model) and cfg.feature_cache
-    common = dict(weights=weights_info.identity if weights_info else None, preset=cfg.preset,
-                  weights_pretrained=bool(weights_info.pretrained) if weights_info else None,
-                  backbone_weights=weights_info.to_dict() if weights_info else None,
-                  frame_shape=list(ds.frame_shape), backend=ds.manifest.get("backend"),
-                  view=dataset_view(ds.manifest), train_config=cfg.to_dict(), augmentations=augmentations(aug, cached),
-                  capture=ds.manifest.get("settings", {}).get("capture"))
+    common = _meta_common(cfg, ds, weights_info, aug, cached)
     state = TrainState()
     if resume and (run_dir / "last.pt").exists():
         state = resume_state(run_dir / "last.pt", model, opt, {"model_kind": cfg.model, "preprocess": pre.to_dict(),
                                                                 "dataset_hash": mhash, **common}, log)
     elif resume and log:
         log(f"{run_dir}: nothing to resume (no last.pt); starting a new run")
-    if cached:
-        inputs = feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
-                                progress, log)
-    else:
-        inputs = frame_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device)
+    inputs = (feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
+                             progress, log, ctx) if cached
+              else frame_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, ctx))
     trainable, frozen = count_parameters(model)
-    info = {"model_kind": cfg.model, "model_config": model.config, "preprocess": pre.to_dict(), "dataset": str(ds.root),
-            "dataset_hash": mhash, "train_config": cfg.to_dict(), "device": str(device),
+    info = {"model_kind": cfg.model, "model_config": model.config, "preprocess": pre.to_dict(),
+            "dataset": [str(r) for r in ds.roots] if len(ds.roots) > 1 else str(ds.root), "dataset_hash": mhash,
+            "train_config": cfg.to_dict(), "device": str(device), "processes": ctx.world,
             "train_frames": int(len(train_idx)), "val_frames": int(len(val_idx)), "trainable_params": trainable,
             "frozen_params": frozen, "weights": weights_info.to_dict() if weights_info else None,
             "feature_cache": inputs.cache_report, "feature_seconds": inputs.feature_seconds,
@@ -428,8 +456,10 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
             "variants": list(cfg.variants) if inputs.cache_report else None}
     if log:
         log(f"{cfg.model}: {trainable:,} trainable + {frozen:,} frozen parameters | {len(train_idx)} train / "
-            f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {device}")
-    stopped = run_epochs(model, inputs, opt, state, cfg, run_dir, pre, mhash, common, info, t_start, progress, log)
+            f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {device}"
+            + (f", {ctx.world} processes" if ctx.distributed else ""))
+    stopped = run_epochs(model, inputs, opt, state, cfg, run_dir, pre, mhash, common, info, t_start, progress, log,
+                         ctx)
     best, last = run_dir / "best.pt", run_dir / "last.pt"
     wall = state.history[-1]["wall_seconds"] if state.history else state.wall_seconds + time.perf_counter() - t_start
     return TrainResult(run_dir, cfg.model, best if best.exists() else None, last if last.exists() else None,
@@ -438,7 +468,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
 
 
 def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, run_dir: Path, pre, mhash,
-               common: dict, info: dict, t_start: float, progress: bool, log) -> str:
+               common: dict, info: dict, t_start: float, progress: bool, log, ctx=Context()) -> str:
     """The epoch loop with early stopping; returns how it stopped."""
     from tqdm.auto import tqdm
     if state.stopped == "early_stopping":
@@ -446,6 +476,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
             log(f"{run_dir}: already stopped early at epoch {state.history[-1]['epoch']}; nothing to do")
         return "early_stopping"
     stopped = "completed"
+    trainer = wrap(inputs.forward, ctx, next(model.parameters()).device)     # DDP in a distributed run
     for epoch in range(state.start_epoch, cfg.epochs + 1):
         torch.manual_seed(cfg.seed * 1000 + epoch)      # dropout: same stream whether resumed or not
         model.train()
@@ -453,7 +484,9 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
         bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
                    disable=not progress, leave=False, unit="batch")
         try:
-            loss, count = fit_epoch(inputs.forward, bar, opt)
+            loss, count = fit_epoch(trainer, bar, opt, ctx)
+            total, count = sum_all([loss * count, count], ctx, "cpu")
+            loss, count = total / max(count, 1), int(count)
         except NonFiniteLoss as exc:
             if log:
                 log(f"STOPPED: {exc} in epoch {epoch}. Nothing from this epoch was saved; last good checkpoint: "
@@ -463,7 +496,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
             bar.close()
         train_s = time.perf_counter() - t0
         model.eval()
-        val = evaluate_loss(inputs.forward, inputs.val())
+        val = evaluate_loss(inputs.forward, inputs.val(), ctx)
         if not math.isfinite(val[0]):
             if log:
                 log(f"STOPPED: validation loss is {val[0]} at epoch {epoch}; last good checkpoint kept")
@@ -476,7 +509,8 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
         meta = make_meta(model, pre.to_dict(), mhash, epoch, val[0], val_rmse_steering=val[1],
                          val_rmse_throttle=val[2], **common)
         info["stopped"] = "early_stopping" if early else "running"
-        save_epoch(run_dir, model, meta, state, opt, improved, info)
+        if ctx.main:
+            save_epoch(run_dir, model, meta, state, opt, improved, info)
         if log:
             log(f"epoch {epoch}/{cfg.epochs}: train {loss:.4f}  val {val[0]:.4f}  (RMSE steering "
                 f"{val[1]:.1f}/100, throttle {val[2]:.1f}/60)  {train_s:.1f} s, "
@@ -487,7 +521,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
             return "early_stopping"
     if state.start_epoch > cfg.epochs and state.history and log:
         log(f"{run_dir}: already trained to epoch {state.history[-1]['epoch']}; nothing to do")
-    if state.history:
+    if state.history and ctx.main:
         info["stopped"] = stopped
         write_history(run_dir, state.history, info)
     return stopped
