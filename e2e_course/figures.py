@@ -20,11 +20,17 @@ def display_name(name: str, pretrained: bool | None = True) -> str:
     return base + (" (random filters)" if pretrained is False else "")
 
 
+def in_notebook() -> bool:
+    try:
+        from IPython import get_ipython
+        return get_ipython() is not None
+    except ImportError:
+        return False
+
+
 def pyplot():
     import matplotlib
-
-    from .notebook import _in_notebook
-    if matplotlib.get_backend().lower() != "agg" and not _in_notebook():
+    if matplotlib.get_backend().lower() != "agg" and not in_notebook():
         matplotlib.use("Agg")        # a command-line run writes PNGs and never needs a screen
     import matplotlib.pyplot as plt
     return plt

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import in_notebook
 from .presets import get_preset
 
 
@@ -32,7 +33,7 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
     """Seed everything, set plot defaults, print versions and the preset; returns the active preset."""
     seed_everything(seed)
     import matplotlib
-    if not _in_notebook() and "MPLBACKEND" not in os.environ and not os.environ.get("DISPLAY"):
+    if not in_notebook() and "MPLBACKEND" not in os.environ and not os.environ.get("DISPLAY"):
         matplotlib.use("Agg")        # a script on a headless machine: figures go to files
     import matplotlib.pyplot as plt
     plt.rcParams.update({"figure.figsize": (9, 3.5), "figure.dpi": 80, "axes.grid": True,
@@ -92,10 +93,3 @@ def ensure_model(kind: str, preset=None, seed: int = 0, allow_random_init: bool 
     done = train_one(data, kind, run_folder(p) / kind, p, seed, None, allow_random_init, False, lambda m: None)
     return Path(done["checkpoint"])
 
-
-def _in_notebook() -> bool:
-    try:
-        from IPython import get_ipython
-        return get_ipython() is not None
-    except ImportError:
-        return False
