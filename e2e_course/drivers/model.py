@@ -42,10 +42,11 @@ class ModelDriver(Driver):
         self.name = self.kind
         self.steering_gain, self.throttle_cap = float(steering_gain), float(throttle_cap)
         self.last_raw = (math.nan, math.nan)
-        # PilotNet on one frame gains little from more threads, and OpenMP threads that spin while
-        # the simulator (or anything else) holds a core made it 10-100x slower here; VGG-19 is big
-        # enough to profit from every core (bench/drive.py). None: 1 for PilotNet, torch's own for VGG.
-        self.cpu_threads = cpu_threads if cpu_threads is not None else (1 if self.kind == "pilotnet" else 0)
+        # At batch 1 PilotNet and EfficientNet-Lite0 gain little from more threads, and OpenMP threads
+        # that spin while the simulator (or anything else) holds a core slowed PilotNet 10-100x; VGG-19
+        # is big enough to profit from every core (bench/drive.py). None: 1 thread for the first two,
+        # torch's own for VGG-19.
+        self.cpu_threads = cpu_threads if cpu_threads is not None else (0 if self.kind == "vgg19" else 1)
 
     def check_backend(self, backend) -> None:
         """Fail before driving if this checkpoint cannot take the backend's frames: another view,
