@@ -1,14 +1,16 @@
-"""Training speed, side by side in one run (issue 4; notebook 03 quotes it).
+"""Training speed, side by side in one run (notebook 03 quotes it).
 
 1. PilotNet training throughput: the model step alone (random batches) and train() end to end
    (data pipeline included).
-2. VGG-19 head training for the same epochs and frames: rerunning the frozen convs every
-   epoch against cached features (cold = the one-time cache build included; warm = cache hit).
+2. A transfer model's head for the same epochs and frames: rerunning the frozen backbone every
+   epoch against cached features (cold = the one-time cache build of every augmentation
+   variant included; warm = cache hit).
 
-    nice python bench/train.py [--data DIR] [--frames N] [--epochs 5] [--device cpu]
+    nice python bench/train.py [--model efficientnet_lite0|vgg19] [--data DIR] [--frames N] [--epochs 5]
 
-Uses datasets/sample when present, else a synthetic dataset in a temp folder. VGG-19 runs with
-random conv filters (no ImageNet weights here): speed does not depend on the weight values.
+Uses datasets/sample when present, else a synthetic dataset in a temp folder. EfficientNet-Lite0
+runs with its packaged ImageNet weights; VGG-19 with random filters where its weights are not
+present (speed does not depend on the weight values).
 """
 from __future__ import annotations
 
@@ -75,13 +77,16 @@ def pilotnet_step_rate(device, batch=128, steps=10) -> float:
 
 
 def main(argv=None) -> None:
-    from e2e_course.train import pick_device, train
+    from e2e_course.device import pick_device
+    from e2e_course.figures import display_name
+    from e2e_course.train import train
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", help="dataset folder (default datasets/sample, else synthetic)")
     p.add_argument("--frames", type=int, help="cap on training frames (validation: a quarter); default all")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--device")
+    p.add_argument("--model", default="efficientnet_lite0", choices=["efficientnet_lite0", "vgg19"])
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     dev = pick_device(a.device)
@@ -91,7 +96,7 @@ def main(argv=None) -> None:
         synthetic_dataset(tmp / "data", int((a.frames or 96) * 1.5))
     common = dict(preset="quick", epochs=a.epochs, batch_size=a.batch_size, patience=a.epochs + 1,
                   train_frames=a.frames or 10**9, val_frames=max(8, a.frames // 4) if a.frames else 10**9,
-                  balance_config=None,
+                  balance=None,
                   device=dev, progress=False, log=None)
     print(f"data: {data} | device: {dev} | torch threads: {torch.get_num_threads()} | "
           f"{a.epochs} epochs, batch {a.batch_size}")
@@ -104,25 +109,27 @@ def main(argv=None) -> None:
     rows.append(("PilotNet train() end to end (data pipeline incl.)", sum(h["train_seconds"] for h in r.history), pn))
 
     kw = dict(common, allow_random_init=True, cache_dir=tmp / "cache")
+    name = display_name(a.model)
     t0 = time.perf_counter()
-    rerun = train(data, "vgg19", tmp / "rerun", feature_cache=False, **kw)
+    rerun = train(data, a.model, tmp / "rerun", feature_cache=False, **kw)
     t_rerun = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cold = train(data, "vgg19", tmp / "cold", **kw)
+    cold = train(data, a.model, tmp / "cold", **kw)
     t_cold = time.perf_counter() - t0
     t0 = time.perf_counter()
-    warm = train(data, "vgg19", tmp / "warm", **kw)
+    warm = train(data, a.model, tmp / "warm", **kw)
     t_warm = time.perf_counter() - t0
     n = rerun.info["train_frames"] + rerun.info["val_frames"]   # frames through the model per epoch
     print(f"frames: {rerun.info['train_frames']} train, {rerun.info['val_frames']} validation "
-          "(flip variant cached for the train frames)")
+          "(flip, dark and flip+dark variants cached for the train frames)")
     ep = lambda res: sum(h["train_seconds"] + h["val_seconds"] for h in res.history)  # noqa: E731
-    rows += [(f"VGG-19 head, frozen convs rerun every epoch ({a.epochs} epochs)", t_rerun, n * a.epochs / ep(rerun)),
-             (f"VGG-19 head, cached features, cold (build {cold.feature_seconds:.1f} s + epochs)", t_cold,
+    rows += [(f"{name} head, frozen backbone rerun every epoch ({a.epochs} epochs)", t_rerun,
+              n * a.epochs / ep(rerun)),
+             (f"{name} head, cached features, cold (build {cold.feature_seconds:.1f} s + epochs)", t_cold,
               n * a.epochs / ep(cold)),
-             ("VGG-19 head, cached features, warm (cache hit)", t_warm, n * a.epochs / ep(warm))]
+             (f"{name} head, cached features, warm (cache hit)", t_warm, n * a.epochs / ep(warm))]
 
-    print(f"\n{'what (VGG-19 images/s: train + validation frames per epoch time)':68} {'seconds':>9} {'images/s':>10}")
+    print(f"\n{'what (transfer images/s: train + validation frames per epoch time)':68} {'seconds':>9} {'images/s':>10}")
     for name, s, ips in rows:
         print(f"{name:68} {'' if s is None else f'{s:9.1f}':>9} {ips:10.0f}")
     per_rerun, per_head = ep(rerun) / a.epochs, ep(warm) / a.epochs

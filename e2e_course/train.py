@@ -107,6 +107,7 @@ class TrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["variants"] = list(self.variants)
+        d["device"] = None if self.device is None else str(self.device)
         return d
 
 
