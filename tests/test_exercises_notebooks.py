@@ -1,0 +1,120 @@
+"""The exercise checks of notebooks 00, 01 and 02: right answers pass, wrong or missing ones get a
+hint, none raises."""
+from pathlib import Path
+
+import pytest
+
+from e2e_course.exercises import balance as bal
+from e2e_course.exercises import collect as col
+from e2e_course.exercises import overview as ov
+
+SAMPLE = Path(__file__).resolve().parents[1] / "datasets" / "sample"
+
+
+def verdict(capsys, ok, fn, *args, **kwargs):
+    assert fn(*args, **kwargs) is ok
+    return capsys.readouterr().out
+
+
+# -- notebook 00 ------------------------------------------------------------------------------
+def test_start_lanes(capsys):
+    truth = ov.start_lanes(range(3))
+    assert set(truth.values()) <= {0, 1, 2, 3}
+    assert "right: start lanes" in verdict(capsys, True, ov.check_start_lanes, [truth[s] for s in range(3)], range(3))
+    assert "right" in verdict(capsys, True, ov.check_start_lanes, truth, range(3))
+    wrong = [(truth[0] + 1) % 4, truth[1], truth[2]]
+    assert "seeds [0]" in verdict(capsys, False, ov.check_start_lanes, wrong, range(3))
+    assert "give 3 lane numbers" in verdict(capsys, False, ov.check_start_lanes, None, range(3))
+
+
+def test_steady_speeds(capsys):
+    assert ov.steady_speed(23) == pytest.approx(24.77, abs=0.01)
+    assert ov.steady_speed(60) == 40.0
+    assert "right: 24.8 m/s and 40 m/s" in verdict(capsys, True, ov.check_steady_speeds, 24.8, 40)
+    assert "square root" in verdict(capsys, False, ov.check_steady_speeds, 613.3, 1600)
+    assert "for 60" in verdict(capsys, False, ov.check_steady_speeds, 24.8, 48.99)
+    assert "drag" in verdict(capsys, False, ov.check_steady_speeds, 30, 40)
+    assert "give two speeds" in verdict(capsys, False, ov.check_steady_speeds, "fast", None)
+
+
+def test_constant_failure(capsys):
+    seconds, kind = ov.constant_failure_time(1)
+    assert seconds is not None and 0 < seconds < 60 and kind
+    assert "right: no skill" in verdict(capsys, True, ov.check_constant_failure, {1: seconds + 0.1})
+    assert "seed(s) [1]" in verdict(capsys, False, ov.check_constant_failure, {1: seconds + 2})
+    assert "seed(s) [1]" in verdict(capsys, False, ov.check_constant_failure, {1: None})
+    assert "give a dict" in verdict(capsys, False, ov.check_constant_failure, [1, 2])
+
+
+# -- notebook 01 ------------------------------------------------------------------------------
+def test_failure_limits(capsys):
+    right = {0: (-1.75, 2.75), 1: (-2.75, 2.75), 2: (-2.75, 1.75)}
+    assert "right: {0: (-1.75, 2.75)" in verdict(capsys, True, col.check_failure_limits, right)
+    assert "outer lane" in verdict(capsys, False, col.check_failure_limits, {k: (-2.75, 2.75) for k in range(3)})
+    assert "road edge" in verdict(capsys, False, col.check_failure_limits, {k: (-1.75, 1.75) for k in range(3)})
+    assert "negative" in verdict(capsys, False, col.check_failure_limits, {k: (1.75, 2.75) for k in range(3)})
+    assert "one (left, right) pair" in verdict(capsys, False, col.check_failure_limits, {0: (-1, 1)})
+    four = {0: (-2.0, 3.0), 1: (-3.0, 3.0), 2: (-3.0, 3.0), 3: (-3.0, 2.0)}
+    assert "right" in verdict(capsys, True, col.check_failure_limits, four, lanes=4, width=4.0)
+
+
+def test_projection(capsys):
+    assert "right: (87.8, 35.7)" in verdict(capsys, True, col.check_projection, (87.8, 35.7))
+    assert "swap" in verdict(capsys, False, col.check_projection, (35.7, 87.8))
+    assert "LEFT" in verdict(capsys, False, col.check_projection, (111.2, 35.7))
+    assert "pitched" in verdict(capsys, False, col.check_projection, (87.8, 51.7))
+    assert "ahead of the car centre" in verdict(capsys, False, col.check_projection, (127.9, 67.3), point=(6.0, 1.0, 0.0))
+    assert "give (u, v)" in verdict(capsys, False, col.check_projection, "centre")
+    assert "right" in verdict(capsys, True, col.check_projection, (117.2, 39.9), point=(20.0, 2.0, 0.0))
+
+
+def test_side_label(capsys):
+    assert "right: -15.42" in verdict(capsys, True, col.check_side_label, -15.4)
+    assert "sign" in verdict(capsys, False, col.check_side_label, 15.4)
+    assert "25 m/s" in verdict(capsys, False, col.check_side_label, -9.87)
+    assert "curvature" in verdict(capsys, False, col.check_side_label, -40)
+    assert "one number" in verdict(capsys, False, col.check_side_label, None)
+
+
+# -- notebook 02 ------------------------------------------------------------------------------
+def test_crop_rows(capsys):
+    assert "right: rows 29:88" in verdict(capsys, True, bal.check_crop_rows, 29, 88)
+    assert "right: rows 22:88" in verdict(capsys, True, bal.check_crop_rows, 22, 88, pitch_deg=5.3)
+    assert "default camera" in verdict(capsys, False, bal.check_crop_rows, 22, 88)
+    assert "6 rows" in verdict(capsys, False, bal.check_crop_rows, 35, 88)
+    assert "one row off" in verdict(capsys, False, bal.check_crop_rows, 30, 88)
+    assert "last row" in verdict(capsys, False, bal.check_crop_rows, 29, 80)
+    assert "two whole row numbers" in verdict(capsys, False, bal.check_crop_rows, "top", None)
+
+
+def test_flip_axes(capsys):
+    assert "right" in verdict(capsys, True, bal.check_flip_axes, 1, 0)
+    assert "swapped" in verdict(capsys, False, bal.check_flip_axes, 0, 1)
+    assert "give two axes" in verdict(capsys, False, bal.check_flip_axes, None, 0)
+
+
+def test_balanced_count(capsys):
+    from e2e_course.balance import BalanceConfig, balance_dataset
+    from e2e_course.dataset import open_dataset
+    ds = open_dataset(SAMPLE)
+    n = len(balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0)[0])
+    plain = len(balance_dataset(ds, BalanceConfig(), seed=0)[0])
+    assert f"right: {n} of {len(ds)} frames" in verdict(capsys, True, bal.check_balanced_count, n, SAMPLE)
+    assert "before balancing" in verdict(capsys, False, bal.check_balanced_count, len(ds), SAMPLE)
+    if plain != n:
+        assert "default balancing" in verdict(capsys, False, bal.check_balanced_count, plain, SAMPLE)
+    assert "whole number" in verdict(capsys, False, bal.check_balanced_count, "many", SAMPLE)
+
+
+def test_balanced_count_without_data(capsys, tmp_path):
+    out = verdict(capsys, False, bal.check_balanced_count, 10, tmp_path / "missing")
+    assert "run notebook 01" in out and str(tmp_path) not in out
+
+
+def test_dusk_factor(capsys):
+    want = bal.dusk_factor()
+    assert 0.3 < want < 0.9
+    assert "right: about" in verdict(capsys, True, bal.check_dusk_factor, round(want, 2))
+    assert "brightens" in verdict(capsys, False, bal.check_dusk_factor, 1.5)
+    assert "mean of the cropped rows" in verdict(capsys, False, bal.check_dusk_factor, want - 0.2)
+    assert "one number" in verdict(capsys, False, bal.check_dusk_factor, None)
