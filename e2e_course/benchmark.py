@@ -105,7 +105,8 @@ def run_job(job: dict) -> dict:
         torch.set_num_threads(job["threads"])
     backend = make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
     driver = make_driver(job["spec"], job.get("threads"))
-    gallery = FailureGallery(job["gallery"], job["driver"], backend.fps) if job.get("gallery") else None
+    gallery = FailureGallery(job["gallery"], job["driver"], backend.fps, saliency=gallery_saliency(job, driver)) \
+        if job.get("gallery") else None
     t0 = time.perf_counter()
     m = evaluate(driver, backend, episodes=len(job["seeds"]), seed=job["seeds"][0], duration=job["duration"],
                  observers=[gallery] if gallery else [], progress=False, keep_traces=True)
@@ -114,6 +115,15 @@ def run_job(job: dict) -> dict:
     m["gallery"] = gallery.saved if gallery else []
     m["wall_seconds"] = time.perf_counter() - t0
     return m
+
+
+def gallery_saliency(job: dict, driver):
+    """With ``job["saliency"]`` (a method name, notebook 06) and a model driving: the overlay a
+    failure gallery draws its second row with, the maps of the last frames before the failure."""
+    if not job.get("saliency") or not hasattr(driver, "config"):
+        return None
+    from .saliency import Explainer
+    return Explainer.from_driver(driver, job["saliency"])
 
 
 def job_settings(level: str, preset, view: str, spec: dict) -> dict:
@@ -166,6 +176,8 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
         bar.set_postfix(level=job["level"], driver=job["driver"])
         bar.update(1)
     bar.close()
+    for res in results.values():       # in the order the drivers were given, whichever job finished first
+        res["drivers"] = {d: res["drivers"][d] for d in drivers if d in res["drivers"]}
     return {"suite": levels if isinstance(levels, str) else ",".join(names), "preset": preset.name, "view": view,
             "levels": results}
 

@@ -48,10 +48,12 @@ def plot_loss_curves(histories: dict, baseline: float | None = None, labels: dic
         label, colour = labels.get(name, display_name(name)), COLOURS.get(name)
         axes[0].plot(ep, [r["train_loss"] for r in rows], "o-", color=colour, label=label)
         axes[1].plot(ep, [r["val_loss"] for r in rows], "s-", color=colour, label=label)
+    from matplotlib.ticker import MaxNLocator
     for ax, title in zip(axes, ("training loss", "validation loss")):
         if baseline is not None:
             ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
         ax.set(title=title, xlabel="epoch", ylabel="MSE (normalised)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.legend(fontsize=8)
     axes[0].figure.tight_layout()
     return axes[0].figure
@@ -167,24 +169,29 @@ def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None)
     for ax, (name, d) in zip(axes, diagnostics.items()):
         ax.hist(d["label_steering"], bins, histtype="step", color="k", lw=1.5, label="label (expert)")
         ax.hist(d["predicted_steering"], bins, histtype="step", color=COLOURS.get(name), lw=1.5, label="predicted")
-        ax.axvline(d["straight_label_mean"], color="k", ls=":", lw=1)
-        ax.axvline(d["straight_predicted_mean"], color=COLOURS.get(name), ls=":", lw=1)
-        ax.set(title=f"{(labels or {}).get(name, display_name(name))}: straight {d['straight_predicted_mean']:+.1f} "
-                     f"vs {d['straight_label_mean']:+.1f}", xlabel="steering (paper units)")
+        name_ = (labels or {}).get(name, display_name(name))
+        if d["straight_frames"]:
+            ax.axvline(d["straight_label_mean"], color="k", ls=":", lw=1)
+            ax.axvline(d["straight_predicted_mean"], color=COLOURS.get(name), ls=":", lw=1)
+            title = f"{name_}: straight {d['straight_predicted_mean']:+.1f} vs {d['straight_label_mean']:+.1f}"
+        else:          # no straight stretch among these frames: the means over all of them
+            title = (f"{name_}: all frames {np.mean(d['predicted_steering']):+.1f} "
+                     f"vs {np.mean(d['label_steering']):+.1f} (no straight stretch)")
+        ax.set(title=title, xlabel="steering (paper units)")
         ax.legend(fontsize=7)
     axes[0].figure.tight_layout()
     return axes[0].figure
 
 
-def plot_learning_curve(curve: dict, ax=None):
+def plot_learning_curve(curve: dict, ax=None, labels: dict | None = None):
     """Validation loss against the number of training frames, one line per model (``curve``:
-    name -> [(frames, val_loss), ...])."""
+    name -> [(frames, val_loss, ...), ...], what :func:`~e2e_course.learning_curve.learning_curve` returns)."""
     plt = pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 3.4))
     for name, points in curve.items():
-        n, loss = zip(*points)
-        ax.plot(n, loss, "o-", color=COLOURS.get(name), label=display_name(name))
+        n, loss = [p[0] for p in points], [p[1] for p in points]
+        ax.plot(n, loss, "o-", color=COLOURS.get(name), label=(labels or {}).get(name, display_name(name)))
     ax.set(xscale="log", xlabel="training frames", ylabel="best validation MSE", title="learning curve")
     ax.legend(fontsize=8)
     ax.figure.tight_layout()

@@ -61,3 +61,21 @@ def atomic_write_json(path, obj) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, lambda f: f.write(text.encode()))
+
+
+def course_root(start=None) -> Path:
+    """The folder that holds the course's ``notebooks/`` (the clone's top), else the current folder."""
+    here = Path(start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        if (folder / "notebooks").is_dir() and (folder / "pyproject.toml").is_file():
+            return folder
+    return here
+
+
+def shown(path) -> str:
+    """A path as a notebook prints it: relative to the course's top, never the machine's absolute path."""
+    path, root = Path(path).resolve(), course_root()
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return path.name

@@ -10,7 +10,9 @@ of two ways and retrains every model from scratch on everything collected so far
 * ``dagger`` (Ross et al. 2011): each model drives, mixed with the expert at ``beta = 0.5^round``,
   and the expert labels every frame the model visits (:class:`~e2e_course.drivers.dagger.DaggerDriver`).
 
-Each round's data, checkpoints and metrics stay under ``out/iterations``, so the run resumes.
+Each round's data, checkpoints and metrics stay under ``out/iterations`` (a folder named after
+the levels and models when they are not the default ones), so the run resumes; round 0's scores
+are the pipeline's own evaluations (``out/eval``).
 """
 from __future__ import annotations
 
@@ -74,9 +76,33 @@ def _train(data, kind, run_dir, preset, seed, progress, log) -> str:
     return train_one(data, kind, run_dir, preset, seed, None, False, progress, log)["checkpoint"]
 
 
+DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")
+
+
+def iterations_folder(out: Path, levels, models) -> Path:
+    """``out/iterations`` for the default levels and models, a folder named after them otherwise,
+    so runs of different scope never share (or overwrite) each other's rounds."""
+    from .benchmark import level_names
+    names, models = level_names(levels), sorted(models)
+    if tuple(names) == DEFAULT_LEVELS and models == sorted(DEFAULT_MODELS):
+        return out / "iterations"
+    return out / f"iterations-{'+'.join(names)}-{'+'.join(models)}"
+
+
+def _check_mix(data: Path, mix: dict) -> None:
+    """A round's data must have been recorded with the mix this round asks for."""
+    from .dataset import DatasetError, read_manifest
+    if (data / "manifest.json").is_file():
+        recorded = read_manifest(data).get("settings", {}).get("mix")
+        if recorded is not None and recorded != mix:
+            raise DatasetError(f"{data}: was recorded with mix {recorded}, this round asks for {mix}; "
+                               "remove the folder to record the round again")
+
+
 def mix_round(root: Path, r: int, mix: dict, base_data, models: list, preset, seed, view, progress, log):
     """One round of the paper's way: collect with ``mix``, retrain every model on all data so far."""
     from .collect import collect
+    _check_mix(root / f"round-{r}" / "data", mix)
     log(f"      mix round {r}: collect {preset.collect_frames // 2} frames with mix {mix}")
     collect(root / f"round-{r}" / "data", frames=preset.collect_frames // 2, seed=MIX_SEED_BASE * r, mix=mix,
             preset=preset, view=view, progress=progress)
@@ -103,9 +129,10 @@ def run_iterations(out, base_models: dict, rounds: int = 3, ways=WAYS, preset=No
     """Fig. 9 for both ways: ``base_models`` (kind -> round-0 checkpoint, trained on ``out/data``)."""
     from .evaluate import propose_mix
     preset, out = get_preset(preset), Path(out)
-    root, base = out / "iterations", out / "data"
+    root, base = iterations_folder(out, levels, base_models), out / "data"
+    root.mkdir(parents=True, exist_ok=True)
     log(f"      round 0: the pipeline's models on {levels}")
-    suite0 = _evaluate(base_models, root / "round-0", preset, levels, view, workers, progress, log)
+    suite0 = _evaluate(base_models, out, preset, levels, view, workers, progress, log)   # shares out/eval
     history = {(w, k): [round_point(suite0, k)] for w in ways for k in base_models}
     notes = []
     mix, models, suite = dict(DEFAULT_MIX), dict(base_models), suite0

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .figures import in_notebook
+from .files import course_root, shown  # noqa: F401  (notebooks import shown from here)
 from .presets import get_preset
 
 
@@ -51,29 +52,11 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
     return preset
 
 
-def course_root(start=None) -> Path:
-    """The folder that holds the course's ``notebooks/`` (the clone's top), else the current folder."""
-    here = Path(start or Path.cwd()).resolve()
-    for folder in (here, *here.parents):
-        if (folder / "notebooks").is_dir() and (folder / "pyproject.toml").is_file():
-            return folder
-    return here
-
-
 def run_folder(preset=None) -> Path:
     """``runs/<preset>/`` at the top of the course, created if missing."""
     folder = course_root() / "runs" / get_preset(preset).name
     folder.mkdir(parents=True, exist_ok=True)
     return folder
-
-
-def shown(path) -> str:
-    """A path as a notebook prints it: relative to the course's top, never the machine's absolute path."""
-    path, root = Path(path).resolve(), course_root()
-    try:
-        return str(path.relative_to(root))
-    except ValueError:
-        return path.name
 
 
 def ensure_data(preset=None, seed: int = 0) -> Path:

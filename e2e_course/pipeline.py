@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_write_json
+from .files import atomic_write_json, shown
 from .presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
 
 MODEL_ORDER = ("pilotnet", "efficientnet_lite0", "vgg19")
@@ -45,7 +45,7 @@ def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_
     if done is not None:
         log(f"[2/5] train {kind}: done earlier (best epoch {done['best_epoch']}), skipped")
         return {**done, "checkpoint": str(run_dir / "best.pt")}       # wherever the run folder is now
-    log(f"[2/5] train {kind} -> {run_dir}")
+    log(f"[2/5] train {kind} -> {shown(run_dir)}")
     r = train(data, kind, run_dir, preset=preset, resume=(run_dir / "last.pt").exists(), seed=seed,
               weights=weights if kind == "vgg19" else None, allow_random_init=allow_random_init, progress=progress,
               log=log)
@@ -95,7 +95,7 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     from .report import first_traces, write_report
     p, out = get_preset(preset), Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {out / 'data'}")
+    log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
     c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=progress)
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
     kinds, notes = plan_models(weights, allow_random_init)
@@ -122,14 +122,14 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
             "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}
     histories = {k: t["history"] for k, t in training.items()}
     report = write_report(out, info, training, histories, suite, first_traces(suite), diag, notes, labels)
-    log(f"      {report}")
+    log(f"      {shown(report)}")
     if iterations:
         from .iterate import run_iterations
         log(f"[+] Fig. 9 over {iterations} rounds of data iteration ({', '.join(ways)})")
         base = {k: t["checkpoint"] for k, t in training.items() if k != "vgg19"}
         combined["iterations"] = run_iterations(out, base, iterations, ways, p, iteration_levels, seed, view,
                                                 workers, progress, log)
-        log(f"      {out / 'iterations' / 'report.md'}")
+        log(f"      {shown(out)}/iterations*/report.md")
     return combined
 
 

@@ -46,7 +46,7 @@ from .dataset import DrivingDataset, dataset_view, open_dataset
 from .device import pick_device
 from .distributed import Context, all_finite, barrier, context, start, stop, sum_all, wrap
 from .errors import CourseError
-from .files import atomic_write_bytes, atomic_write_json
+from .files import atomic_write_bytes, atomic_write_json, shown
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
 from .preprocess import config_for_dataset
 from .presets import get_preset
@@ -338,7 +338,7 @@ def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=pri
     state = TrainState(list(raw["history"]), float(raw["best_val"]), raw["best_epoch"], int(raw["bad_epochs"]),
                        int(ckpt["meta"]["epoch"]) + 1, float(raw.get("wall_seconds", 0.0)), raw.get("stopped"))
     if log:
-        log(f"resuming {last_path.parent} after epoch {state.start_epoch - 1} "
+        log(f"resuming {shown(last_path.parent)} after epoch {state.start_epoch - 1} "
             f"(best val {state.best_val:.4f} at epoch {state.best_epoch})")
     return state
 
@@ -442,7 +442,7 @@ def _train(ds, cfg: TrainConfig, run_dir: Path, device, ctx, resume, cache_dir, 
         state = resume_state(run_dir / "last.pt", model, opt, {"model_kind": cfg.model, "preprocess": pre.to_dict(),
                                                                 "dataset_hash": mhash, **common}, log)
     elif resume and log:
-        log(f"{run_dir}: nothing to resume (no last.pt); starting a new run")
+        log(f"{shown(run_dir)}: nothing to resume (no last.pt); starting a new run")
     inputs = (feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
                              progress, log, ctx) if cached
               else frame_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, ctx))
@@ -474,7 +474,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
     from tqdm.auto import tqdm
     if state.stopped == "early_stopping":
         if log:
-            log(f"{run_dir}: already stopped early at epoch {state.history[-1]['epoch']}; nothing to do")
+            log(f"{shown(run_dir)}: already stopped early at epoch {state.history[-1]['epoch']}; nothing to do")
         return "early_stopping"
     stopped = "completed"
     trainer = wrap(inputs.forward, ctx, next(model.parameters()).device)     # DDP in a distributed run
@@ -491,7 +491,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
         except NonFiniteLoss as exc:
             if log:
                 log(f"STOPPED: {exc} in epoch {epoch}. Nothing from this epoch was saved; last good checkpoint: "
-                    f"{run_dir / 'last.pt' if (run_dir / 'last.pt').exists() else 'none'}")
+                    f"{shown(run_dir / 'last.pt') if (run_dir / 'last.pt').exists() else 'none'}")
             return "non_finite_loss"
         finally:
             bar.close()
@@ -521,7 +521,7 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
                 log(f"early stopping: no improvement for {cfg.patience} epochs (best epoch {state.best_epoch})")
             return "early_stopping"
     if state.start_epoch > cfg.epochs and state.history and log:
-        log(f"{run_dir}: already trained to epoch {state.history[-1]['epoch']}; nothing to do")
+        log(f"{shown(run_dir)}: already trained to epoch {state.history[-1]['epoch']}; nothing to do")
     if state.history and ctx.main:
         info["stopped"] = stopped
         write_history(run_dir, state.history, info)

@@ -30,7 +30,8 @@ def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
     assert set(fig["rounds"]) == {"mix/pilotnet", "dagger/pilotnet"}
     assert all(len(v) == 2 for v in fig["rounds"].values())          # round 0 and round 1
     assert fig["notes"][0].startswith("mix round 1:")
-    root = tmp_path / "iterations"
+    root = tmp_path / "iterations-cruise-pilotnet"          # not the default scope: its own folder
+    assert (tmp_path / "eval" / "cruise" / "pilotnet.json").is_file()   # round 0 is the pipeline's evaluation
     mix_data = open_dataset(root / "mix" / "round-1" / "data")
     dagger = open_dataset(root / "dagger" / "round-1" / "pilotnet-data")
     assert len(mix_data) == 60 and len(dagger) == 60 and set(dagger.strategies) == {"dagger"}
@@ -42,3 +43,14 @@ def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
     again = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs2.append)
     assert again["rounds"] == fig["rounds"]
     assert sum("done earlier" in line for line in logs2) == 2          # both rounds' trainings kept
+
+
+def test_a_round_recorded_with_another_mix_is_refused(base, tmp_path):
+    from e2e_course.dataset import DatasetError
+    from e2e_course.iterate import mix_round
+    p, _ = base
+    root = tmp_path / "it"
+    collect(root / "round-1" / "data", frames=30, preset=p, mix="100,0,0", progress=False)
+    with pytest.raises(DatasetError, match="was recorded with mix .*this round asks for"):
+        mix_round(root, 1, {"lane_center": 35.0, "recovery": 30.0, "braking": 35.0}, tmp_path / "data",
+                  ["pilotnet"], p, 0, "dashcam", False, lambda m: None)
