@@ -1,0 +1,138 @@
+"""Notebooks 03 and 04's exercise checks: right answers pass, wrong or missing ones get a hint, none raises."""
+import json
+
+import numpy as np
+import pytest
+from fakes import LearnableBackend, record_labelled
+
+from e2e_course.exercises import drive as dx
+from e2e_course.exercises import train as tx
+
+
+def verdict(capsys, ok, fn, *args, **kwargs):
+    assert fn(*args, **kwargs) is ok
+    return capsys.readouterr().out
+
+
+# -- notebook 03 ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return record_labelled(tmp_path_factory.mktemp("ds") / "lines", LearnableBackend, 4, 25)
+
+
+def test_mean_baseline(capsys, data):
+    from e2e_course.dataset import open_dataset
+    from e2e_course.pipeline import baseline_val_loss
+    from e2e_course.train import TrainConfig, prepare_indices
+    ds = open_dataset(data)
+    want = baseline_val_loss(ds, "quick", 0)
+    assert "right: " in verdict(capsys, True, tx.check_mean_baseline, want, data, "quick")
+    train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset("quick", seed=0))
+    raw = ds.controls
+    unnormalised = float(((raw[val_idx] - raw[train_idx].mean(0)) ** 2).mean())
+    assert "paper units" in verdict(capsys, False, tx.check_mean_baseline, unnormalised, data, "quick")
+    assert "averages them" in verdict(capsys, False, tx.check_mean_baseline, 2 * want, data, "quick")
+    assert "is not it" in verdict(capsys, False, tx.check_mean_baseline, want + 1.0, data, "quick")
+    assert "give one number" in verdict(capsys, False, tx.check_mean_baseline, "x", data, "quick")
+    assert "cannot read the dataset" in verdict(capsys, False, tx.check_mean_baseline, 0.1, data.parent / "none")
+
+
+def test_head_parameters(capsys):
+    assert tx.head_parameters(6720, (128,)) == 6720 * 128 + 128 + 128 * 2 + 2
+    assert "right: 860,546" in verdict(capsys, True, tx.check_head_parameters, 860_546)
+    assert "first layer's weights only" in verdict(capsys, False, tx.check_head_parameters, 6720 * 128)
+    assert "bias" in verdict(capsys, False, tx.check_head_parameters, 860_546 - 130)
+    assert "only the head" in verdict(capsys, False, tx.check_head_parameters, 860_546 + 2_958_848)
+    assert "6,720 numbers" in verdict(capsys, False, tx.check_head_parameters, 12)
+    assert "whole number" in verdict(capsys, False, tx.check_head_parameters, None)
+    # the default head (256, 64) of the VGG-19 transfer model, as build_model counts it
+    from e2e_course.models import build_model, count_parameters
+    assert verdict(capsys, True, tx.check_head_parameters, count_parameters(build_model("vgg19"))[0], "vgg19", (256, 64))
+
+
+def done_file(run_dir, feature_seconds=10.0):
+    history = [{"epoch": 1, "val_loss": 0.20, "train_seconds": 2.0, "val_seconds": 0.5},
+               {"epoch": 2, "val_loss": 0.09, "train_seconds": 2.0, "val_seconds": 0.5},
+               {"epoch": 3, "val_loss": 0.08, "train_seconds": 2.0, "val_seconds": 0.5}]
+    run_dir.mkdir(parents=True)
+    (run_dir / "pipeline_done.json").write_text(json.dumps({"history": history, "feature_seconds": feature_seconds}))
+    return run_dir
+
+
+def test_time_to_reach(capsys, tmp_path):
+    run = done_file(tmp_path / "efficientnet_lite0")
+    assert "right: 15.0 s, of which 10.0 s" in verdict(capsys, True, tx.check_time_to_reach, 15.0, run, 0.1)
+    assert "feature pass" in verdict(capsys, False, tx.check_time_to_reach, 5.0, run, 0.1)
+    assert "val_seconds" in verdict(capsys, False, tx.check_time_to_reach, 14.0, run, 0.1)
+    assert "up to and including" in verdict(capsys, False, tx.check_time_to_reach, 17.5, run, 0.1)
+    assert "never reached" in verdict(capsys, False, tx.check_time_to_reach, 1.0, run, 0.01)
+    assert "one number of seconds" in verdict(capsys, False, tx.check_time_to_reach, None, run, 0.1)
+    assert "no finished run" in verdict(capsys, False, tx.check_time_to_reach, 15.0, tmp_path / "missing", 0.1)
+
+
+def test_dropout_run(capsys, data, tmp_path):
+    from e2e_course.train import train
+    fast = {"preset": "quick", "epochs": 1, "batch_size": 32, "progress": False, "log": None}
+    assert "no run in" in verdict(capsys, False, tx.check_dropout_run, tmp_path / "exercise-dropout")
+    train(data, "pilotnet", tmp_path / "pilotnet", **fast)
+    train(data, "pilotnet", tmp_path / "wrong", model_config={"dropout": 0.1}, **fast)
+    assert "dropout is 0.1" in verdict(capsys, False, tx.check_dropout_run, tmp_path / "wrong")
+    train(data, "pilotnet", tmp_path / "exercise-dropout", model_config={"dropout": 0.3}, **fast)
+    out = verdict(capsys, True, tx.check_dropout_run, tmp_path / "exercise-dropout")
+    assert "right: best validation loss" in out and "without dropout" in out
+
+
+# -- notebook 04 ------------------------------------------------------------------------------------
+def test_gain_and_cap(capsys):
+    assert "right: course +100, -48; other reading +100, -36" in verdict(
+        capsys, True, dx.check_gain_and_cap, (100, -48), (100, -36))
+    assert "beyond full lock" in verdict(capsys, False, dx.check_gain_and_cap, (120, -48), (120, -36))
+    assert "gain is 1.5" in verdict(capsys, False, dx.check_gain_and_cap, (80, -48), (80, -36))
+    assert "never caps braking" in verdict(capsys, False, dx.check_gain_and_cap, (100, -36), (100, -36))
+    assert "caps braking at -36 as well" in verdict(capsys, False, dx.check_gain_and_cap, (100, -48), (100, -48))
+    assert "two pairs" in verdict(capsys, False, dx.check_gain_and_cap, None, None)
+
+
+def eval_json(run, level, name, ttf, seeds=None):
+    seeds = seeds or list(range(10_000, 10_000 + len(ttf)))
+    rows = [{"seed": s, "time_to_failure_s": t, "failed": t < 10, "duration_s": 10.0,
+             "autonomy_percent": 100.0 if t >= 10 else 40.0, "collisions": 0, "lane_departures": int(t < 10),
+             "driver_failures": 0} for s, t in zip(seeds, ttf)]
+    path = run / "eval" / level / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"level": level, "per_episode": rows}))
+
+
+def test_measurable(capsys, tmp_path):
+    eval_json(tmp_path, "cruise", "a", [10.0] * 10)
+    eval_json(tmp_path, "cruise", "same", [10.0] * 9 + [4.0])
+    eval_json(tmp_path, "cruise", "worse", [3.0] * 10)
+    eval_json(tmp_path, "cruise", "other-seeds", [3.0] * 10, seeds=list(range(20_000, 20_010)))
+    assert "no measurable difference" in verdict(capsys, True, dx.check_measurable, False, "a", "same", run=tmp_path)
+    assert "covers 0" in verdict(capsys, False, dx.check_measurable, True, "a", "same", run=tmp_path)
+    assert "right: worse is lower than a" in verdict(capsys, True, dx.check_measurable, True, "a", "worse",
+                                                     run=tmp_path)
+    assert "excludes 0" in verdict(capsys, False, dx.check_measurable, False, "a", "worse", run=tmp_path)
+    assert "time_to_failure" not in verdict(capsys, True, dx.check_measurable, True, "a", "worse",
+                                            metric="time_to_failure_s", run=tmp_path)
+    assert "True (measurably" in verdict(capsys, False, dx.check_measurable, None, "a", "worse", run=tmp_path)
+    assert "different seeds" in verdict(capsys, False, dx.check_measurable, True, "a", "other-seeds", run=tmp_path)
+    assert "no result for b.json" in verdict(capsys, False, dx.check_measurable, True, "a", "b", run=tmp_path)
+
+
+def test_dagger_round(capsys):
+    assert "right: beta 0.25: about 250 of 1000" in verdict(capsys, True, dx.check_dagger_round, 0.25, 250, "expert")
+    assert "right" in verdict(capsys, True, dx.check_dagger_round, 0.5, 500, "Expert", round_=1)
+    assert "not the model's" in verdict(capsys, False, dx.check_dagger_round, 0.75, 750, "expert")
+    assert "0.5^i" in verdict(capsys, False, dx.check_dagger_round, 0.5, 500, "expert")
+    assert "x 1000 steps" in verdict(capsys, False, dx.check_dagger_round, 0.25, 100, "expert")
+    assert "whoever drove" in verdict(capsys, False, dx.check_dagger_round, 0.25, 250, "model")
+    assert "give beta" in verdict(capsys, False, dx.check_dagger_round, None, None, None)
+
+
+def test_checks_never_raise_on_odd_input(capsys):
+    for fn, args in [(tx.check_mean_baseline, (object(),)), (tx.check_head_parameters, ([1, 2],)),
+                     (tx.check_time_to_reach, (float("nan"),)), (dx.check_gain_and_cap, ("ab", (1, 2, 3))),
+                     (dx.check_dagger_round, (np.nan, "x", 3))]:
+        assert fn(*args) is False
+    capsys.readouterr()
