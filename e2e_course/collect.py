@@ -84,14 +84,15 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
             label_mode: str = "corrective", view: str = DEFAULT_VIEW, scenario: dict | None = None,
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
             side_cameras: float | None = None, workers: int = 1, seed_stride: int = 1,
-            backend=None) -> CollectResult:
+            frame_encoding: str | None = None, backend=None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
     Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
     ``out``) and cycle through the start lanes, so no lane dominates. ``side_cameras=d`` also
     records the same instants from cameras ``d`` m left and right (dashcam view), labelled by
     :func:`side_camera_label`; they count towards ``frames``. ``workers=N`` runs N simulator
-    processes (:func:`collect_parallel`).
+    processes (:func:`collect_parallel`). ``frame_encoding="png"`` stores each frame as a PNG
+    (lossless, several times smaller; see ``bench/storage.py``).
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
@@ -99,14 +100,15 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
         raise DatasetError(f"--frames must be a positive number of frames, got {frames}")
     if workers > 1 or is_parts_dataset(out):
         return collect_parallel(out, frames, max(workers, 1), seed, mix, p, label_mode, view, scenario,
-                                episode_seconds, progress, side_cameras)
+                                episode_seconds, progress, side_cameras, frame_encoding)
     mix = parse_mix(mix)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
     shifts = (-float(side_cameras), float(side_cameras)) if side_cameras else ()
     backend = backend or make_backend("highway", scenario=scenario, view=view, side_cameras=shifts)
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
                                extra={"label_mode": label_mode, "view": view, "scenario": scenario,
-                                      "mix": mix, "driver": "expert", "side_cameras_m": side_cameras})
+                                      "mix": mix, "driver": "expert", "side_cameras_m": side_cameras},
+                               frame_encoding=frame_encoding)
     observers = [recorder, SideCameraRecorder(recorder)] if shifts else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]
@@ -143,7 +145,7 @@ def is_parts_dataset(out) -> bool:
 
 
 def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, label_mode: str, view: str, scenario,
-                     episode_seconds, progress: bool, side_cameras) -> CollectResult:
+                     episode_seconds, progress: bool, side_cameras, frame_encoding=None) -> CollectResult:
     """N simulator processes record one dataset: worker ``k`` writes ``out/workers/wk`` (its own shards
     and manifest, so an interrupted worker loses at most its last second) on seeds ``seed + k``,
     ``seed + k + N``, ...; ``out/manifest.json`` lists the workers' folders, and every reader
@@ -154,7 +156,8 @@ def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, lab
     parts = _parts_manifest(root, workers)
     shares = [frames // workers + (1 if k < frames % workers else 0) for k in range(workers)]
     kw = dict(mix=mix, preset=preset, label_mode=label_mode, view=view, scenario=scenario,
-              episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers)
+              episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers,
+              frame_encoding=frame_encoding)
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         jobs = [pool.submit(collect, root / part, shares[k], seed + k, **kw) for k, part in enumerate(parts)]
         _watch(jobs, root, parts, frames, progress)

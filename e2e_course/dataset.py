@@ -42,9 +42,51 @@ class DatasetError(CourseError, ValueError):
     """A dataset folder, manifest or shard that is not what the course expects."""
 
 
-def shard_paths(root: Path, name: str) -> dict[str, Path]:
+FRAME_ENCODINGS = ("raw", "png")       # raw: (n, H, W, 3) arrays, memory-mapped; png: one PNG per frame
+
+
+def shard_paths(root: Path, name: str, encoding: str = "raw") -> dict[str, Path]:
+    """The files of one shard; a PNG shard has its frames as one byte blob plus their offsets."""
     base = Path(root) / SHARD_DIR / name
-    return {k: base.with_name(f"{name}.{k}.npy") for k in ("frames", "controls", "meta")}
+    keys = ("frames", "controls", "meta") + (("offsets",) if encoding == "png" else ())
+    return {k: base.with_name(f"{name}.{k}.npy") for k in keys}
+
+
+def frame_encoding(manifest: dict) -> str:
+    return manifest.get("frame_encoding", "raw")
+
+
+class EncodedFrames:
+    """A shard's PNG-encoded frames read like an array of frames: ``len``, ``[j]`` (decoded on access),
+    ``shape`` and ``dtype``. PNG is lossless, so a frame comes back exactly as it was recorded."""
+
+    def __init__(self, blob: np.ndarray, offsets: np.ndarray, frame_shape):
+        self.blob, self.offsets, self.frame_shape = blob, offsets, tuple(frame_shape)
+        self.dtype, self.shape = np.dtype(np.uint8), (len(offsets) - 1, *self.frame_shape)
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def __getitem__(self, j: int) -> np.ndarray:
+        import cv2
+        data = np.asarray(self.blob[self.offsets[j]:self.offsets[j + 1]])
+        frame = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)      # the bytes as stored: no colour conversion
+        if frame is None or frame.shape != self.frame_shape:
+            raise DatasetError(f"frame {j}: corrupt PNG data in its shard")
+        return frame
+
+
+def encode_frames(frames: np.ndarray, level: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """(blob, offsets) of frames as PNGs (RGB bytes kept as they are; cv2 never converts them)."""
+    import cv2
+    parts = []
+    for f in frames:
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(f), [cv2.IMWRITE_PNG_COMPRESSION, level])
+        if not ok:
+            raise DatasetError("a frame could not be PNG-encoded")
+        parts.append(png.ravel())
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+    return (np.concatenate(parts) if parts else np.zeros(0, np.uint8)), offsets
 
 
 def read_manifest(root: str | os.PathLike) -> dict:
@@ -119,8 +161,11 @@ class DrivingDataset:
 
     def _open_shard(self, root: Path, entry: dict, mmap: bool) -> Shard:
         name, n = entry["name"], int(entry["frames"])
-        paths = shard_paths(root, name)
+        encoding = frame_encoding(read_manifest(root)) if len(self.roots) > 1 else frame_encoding(self.manifest)
+        paths = shard_paths(root, name, encoding)
         frames = _load(paths["frames"], mmap)
+        if encoding == "png":
+            frames = EncodedFrames(frames, _load(paths["offsets"], False), self.frame_shape)
         controls = _load(paths["controls"], False)
         meta = _load(paths["meta"], False)
         if frames.dtype != np.uint8 or frames.shape[1:] != self.frame_shape:

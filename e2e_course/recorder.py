@@ -22,12 +22,15 @@ import numpy as np
 
 from ._version import __version__
 from .dataset import (
+    FRAME_ENCODINGS,
     MANIFEST,
     META_DTYPE,
     SCHEMA_VERSION,
     SHARD_DIR,
     STRATEGIES,
     DatasetError,
+    encode_frames,
+    frame_encoding,
     read_manifest,
     shard_paths,
 )
@@ -129,7 +132,8 @@ def resume_manifest(root: Path, backend: str, frame_shape, view: str | None) -> 
 
 def remove_orphans(root: Path, manifest: dict) -> None:
     """Delete temp files and chunks a crash left behind that the manifest does not list."""
-    known = {p.name for s in manifest["shards"] for p in shard_paths(root, s["name"]).values()}
+    encoding = frame_encoding(manifest)
+    known = {p.name for s in manifest["shards"] for p in shard_paths(root, s["name"], encoding).values()}
     for p in (root / SHARD_DIR).iterdir():
         if p.name not in known:
             p.unlink()
@@ -164,11 +168,15 @@ class FrameBuffer:
         return arrays
 
 
-def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.ndarray) -> dict:
-    """Three .npy files of one chunk shard, each atomic; returns its manifest entry."""
+def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.ndarray,
+                encoding: str = "raw") -> dict:
+    """The .npy files of one chunk shard, each atomic; returns its manifest entry."""
     name = f"chunk-{time.time_ns():x}"
-    paths = shard_paths(root, name)
-    for key, array in (("frames", frames), ("controls", controls), ("meta", meta)):
+    paths = shard_paths(root, name, encoding)
+    arrays = {"frames": frames, "controls": controls, "meta": meta}
+    if encoding == "png":
+        arrays["frames"], arrays["offsets"] = encode_frames(frames)
+    for key, array in arrays.items():
         atomic_save_npy(paths[key], array, sync_dir=False)
     fsync_dir(root / SHARD_DIR)       # the three renames, before the manifest names them
     return {"name": name, "frames": len(frames)}
@@ -176,13 +184,17 @@ def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.n
 
 def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
     """Merge ``chunks`` into one shard: write it, point the manifest at it, then delete the chunks."""
-    parts = [shard_paths(root, c["name"]) for c in chunks]
+    encoding = frame_encoding(manifest)
+    parts = [shard_paths(root, c["name"], encoding) for c in chunks]
     n_shards = len([s for s in manifest["shards"] if s["name"].startswith("shard-")])
     name = f"shard-{n_shards:05d}-{time.time_ns():x}"
-    out = shard_paths(root, name)
-    for key in ("frames", "controls", "meta"):
-        merged = np.concatenate([np.load(p[key], allow_pickle=False) for p in parts])
-        atomic_save_npy(out[key], merged, sync_dir=False)
+    out = shard_paths(root, name, encoding)
+    for key in out:
+        pieces = [np.load(p[key], allow_pickle=False) for p in parts]
+        if key == "offsets":          # each chunk's offsets start at 0: shift them along the merged blob
+            starts = np.cumsum([0] + [int(p[-1]) for p in pieces[:-1]])
+            pieces = [pieces[0]] + [p[1:] + s for p, s in zip(pieces[1:], starts[1:])]
+        atomic_save_npy(out[key], np.concatenate(pieces), sync_dir=False)
     fsync_dir(root / SHARD_DIR)
     names = {c["name"] for c in chunks}
     first = next(i for i, s in enumerate(manifest["shards"]) if s["name"] in names)
@@ -214,7 +226,8 @@ class DatasetRecorder(Observer):
     """
 
     def __init__(self, out: str | os.PathLike, frame_shape, backend: str, fps: float,
-                 flush_seconds: float = 1.0, shard_frames: int = 2048, extra: dict | None = None):
+                 flush_seconds: float = 1.0, shard_frames: int = 2048, extra: dict | None = None,
+                 frame_encoding: str | None = None):
         self.root = Path(out)
         self.frame_shape = tuple(int(x) for x in frame_shape)
         self.flush_every = max(1, int(round(fps * flush_seconds)))
@@ -222,11 +235,18 @@ class DatasetRecorder(Observer):
         prepare_folder(self.root)
         self._lock = acquire_writer_lock(self.root)
         view = (extra or {}).get("view")
+        if frame_encoding not in (None, *FRAME_ENCODINGS):
+            raise DatasetError(f"frame encoding must be one of {', '.join(FRAME_ENCODINGS)}, got {frame_encoding!r}")
         if (self.root / MANIFEST).exists():
             self.manifest = resume_manifest(self.root, backend, self.frame_shape, view)
+            stored = self.manifest.get("frame_encoding", "raw")
+            if frame_encoding not in (None, stored):
+                raise DatasetError(f"{self.root}: holds {stored} frames, this recording asks for {frame_encoding}; "
+                                   "choose another --out")
             remove_orphans(self.root, self.manifest)
         else:
             self.manifest = new_manifest(backend, self.frame_shape, fps)
+            self.manifest["frame_encoding"] = frame_encoding or "raw"
         self.manifest.setdefault("settings", {}).update(extra or {})
         self.buffer = FrameBuffer()
         self._chunks = self._unfinished_chunks()
@@ -305,7 +325,7 @@ class DatasetRecorder(Observer):
         if not len(self.buffer):
             return
         frames, controls, meta = self.buffer.take()
-        entry = write_chunk(self.root, frames, controls, meta)
+        entry = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
         self.manifest["shards"].append(entry)
         self._chunks.append(entry)
         count_frames(self.manifest, self._episode, meta)

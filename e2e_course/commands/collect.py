@@ -14,6 +14,8 @@ def add_arguments(p) -> None:
                    help="steering label during intended drifts (default corrective)")
     p.add_argument("--workers", type=int, default=1,
                    help="simulator processes recording in parallel into one dataset (default 1)")
+    p.add_argument("--frame-encoding", choices=["raw", "png"], default=None,
+                   help="raw arrays (default, memory-mapped) or one PNG per frame (lossless, several times smaller)")
     p.add_argument("--side-cameras", type=float, default=None, metavar="OFFSET_M",
                    help="also record from cameras OFFSET_M metres left and right (dashcam view), labelled "
                         "to steer back to the centre in 2 s, tagged side_camera")
@@ -28,7 +30,7 @@ def run(args) -> int:
     from ..evaluate import load_scenario_config
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
-                side_cameras=args.side_cameras, workers=args.workers,
+                side_cameras=args.side_cameras, workers=args.workers, frame_encoding=args.frame_encoding,
                 progress=not args.no_progress)
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")

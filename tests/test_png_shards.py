@@ -1,0 +1,31 @@
+"""PNG-encoded frame shards: lossless, smaller, read like raw ones, resumed in their own encoding."""
+import numpy as np
+import pytest
+
+from e2e_course.collect import collect
+from e2e_course.dataset import DatasetError, open_dataset
+from e2e_course.loop import run_episode
+from e2e_course.recorder import DatasetRecorder
+
+
+def test_png_frames_are_the_raw_frames_and_smaller(tmp_path):
+    raw = collect(tmp_path / "raw", frames=60, seed=0, preset="quick", episode_seconds=3, progress=False)
+    png = collect(tmp_path / "png", frames=60, seed=0, preset="quick", episode_seconds=3, progress=False,
+                  frame_encoding="png")
+    a, b = open_dataset(tmp_path / "raw"), open_dataset(tmp_path / "png")
+    assert raw.frames == png.frames == len(a) == len(b) == 60
+    assert b.manifest["frame_encoding"] == "png" and a.manifest["frame_encoding"] == "raw"
+    np.testing.assert_array_equal(a.frames_at(range(60)), b.frames_at(range(60)))     # lossless
+    np.testing.assert_array_equal(a.controls, b.controls)
+    size = lambda root: sum(p.stat().st_size for p in (root / "shards").iterdir())    # noqa: E731
+    assert size(tmp_path / "png") * 3 < size(tmp_path / "raw")
+    more = collect(tmp_path / "png", frames=90, seed=0, preset="quick", episode_seconds=3, progress=False)
+    assert more.new_frames == 30 and len(open_dataset(tmp_path / "png")) == 90        # resumed as PNG
+
+
+def test_an_encoding_other_than_the_datasets_is_refused(tmp_path):
+    collect(tmp_path / "ds", frames=20, preset="quick", episode_seconds=3, progress=False)
+    with pytest.raises(DatasetError, match="holds raw frames, this recording asks for png"):
+        collect(tmp_path / "ds", frames=40, preset="quick", progress=False, frame_encoding="png")
+    with pytest.raises(DatasetError, match="frame encoding must be one of raw, png"):
+        DatasetRecorder(tmp_path / "new", (4, 4, 3), "highway", 10.0, frame_encoding="jpeg")
