@@ -4,7 +4,6 @@ import pytest
 
 from e2e_course.collect import collect
 from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.loop import run_episode
 from e2e_course.recorder import DatasetRecorder
 
 
