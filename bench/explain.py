@@ -7,17 +7,27 @@ batched 64 per forward pass), each with its time over the forward pass. The meth
 interleaved, round after round, and each cell is the median over the rounds; one untimed
 warm-up call of each comes first, except VGG-19 occlusion (a minute per call).
 
-    nice python bench/explain.py [--rounds 3] [--no-vgg-occlusion]
+Then the closed loop of ``e2e-course drive`` (PilotNet through the model driver, the dashcam at
+15 Hz, the course scenario): without a video, with ``--video`` (the frames drawn with their
+top-down inset) and with ``--video --saliency vbp`` (and ``gradcam``): loop FPS, median over
+interleaved rounds on the same seed, and the ratio to plain driving in the same run.
 
-Both models have random weights (no ImageNet download here): the time does not depend on them.
+    nice python bench/explain.py [--rounds 3] [--no-vgg-occlusion] [--checkpoint best.pt] [--loop-steps 150]
+
+Both models have random weights (no ImageNet download here): the time does not depend on them;
+the closed loop takes a trained PilotNet with ``--checkpoint`` (else an untrained one, saved as
+training saves it).
 """
 from __future__ import annotations
 
 import argparse
 import os
 import platform
+import shutil
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -56,11 +66,64 @@ def seconds(fn) -> float:
     return time.perf_counter() - t0
 
 
+def untrained_pilotnet(folder: Path, frame_shape) -> Path:
+    """A freshly initialised PilotNet saved like train() saves one."""
+    from e2e_course.checkpoint import make_meta, save_checkpoint
+    from e2e_course.models import PilotNet
+    from e2e_course.preprocess import default_config
+    torch.manual_seed(0)
+    model = PilotNet()
+    meta = make_meta(model, default_config(frame_shape, "dashcam").to_dict(), "untrained", 0, float("nan"),
+                     frame_shape=list(frame_shape), backend="highway", view="dashcam")
+    return save_checkpoint(folder / "pilotnet-untrained.pt", model, meta)
+
+
+def drive_loops(checkpoint, steps: int, rounds: int, vehicles: int = 20) -> None:
+    """``e2e-course drive`` with and without its video and saliency overlay: loop FPS side by side."""
+    from e2e_course.backends.highway import HighwayBackend
+    from e2e_course.drivers.model import ModelDriver
+    from e2e_course.loop import run_episode
+    from e2e_course.presets import EVAL_SEED_BASE
+    from e2e_course.saliency import Explainer
+    from e2e_course.video import VideoObserver
+    backend = HighwayBackend(scenario={"vehicles_count": vehicles, "duration": 10_000}, view="dashcam")
+    tmp = Path(tempfile.mkdtemp(prefix="e2e-bench-explain-"))
+    driver = ModelDriver(checkpoint or untrained_pilotnet(tmp, backend.frame_shape), device="cpu")
+
+    def video(method=None):
+        overlay = Explainer.from_driver(driver, method) if method else None
+        return [VideoObserver(stride=1, scale=3, title="pilotnet drives", inset=backend.topdown, saliency=overlay)]
+    runs = {"drive (no video)": list, "drive --video": video,
+            "drive --video --saliency vbp": lambda: video("vbp"),
+            "drive --video --saliency gradcam": lambda: video("gradcam")}
+    fps = {name: [] for name in runs}
+    for r in range(rounds + 1):                  # round 0 warms up (captum import, first renders)
+        for name in (list(runs) if r % 2 else list(runs)[::-1]):
+            s = run_episode(backend, driver, runs[name](), seed=EVAL_SEED_BASE, max_steps=steps, on_failure="reset")
+            if r:
+                fps[name].append(s.steps / s.wall_seconds)
+    backend.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+    plain = float(np.median(fps["drive (no video)"]))
+    print(f"\nclosed loop, PilotNet ({checkpoint or 'untrained'}), dashcam, {vehicles} vehicles, {steps} steps a run, "
+          f"median of {rounds} interleaved rounds")
+    print(f"| {'command':34s} | {'loop FPS':>8s} | {'x plain':>7s} | {'ms / step':>9s} |")
+    print(f"| {'-' * 34} | {'-' * 7}: | {'-' * 6}: | {'-' * 8}: |")
+    for name, values in fps.items():
+        f = float(np.median(values))
+        print(f"| {name:34s} | {f:8.1f} | {f / plain:7.2f} | {1000 / f:9.1f} |")
+    vbp = float(np.median(fps["drive --video --saliency vbp"]))
+    print(f"drive --saliency vbp: {vbp:.1f} FPS, target >= 30 {'met' if vbp >= 30 else 'NOT met'}")
+
+
 def main(argv=None) -> None:
     from e2e_course.models import INPUT_SHAPE, PilotNet, VGG19Transfer
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--no-vgg-occlusion", action="store_true", help="leave out VGG-19 occlusion (~1 min a call)")
+    p.add_argument("--checkpoint", help="a trained dashcam PilotNet for the closed loop (default: untrained)")
+    p.add_argument("--loop-steps", type=int, default=150, help="steps per closed-loop run (15 per simulated second)")
+    p.add_argument("--no-loop", action="store_true", help="leave out the closed-loop rows")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     torch.set_num_threads(1)
@@ -95,6 +158,8 @@ def main(argv=None) -> None:
         print(f"{method:16}" + "".join(cells))
     print("\n(x: time over the same model's forward pass. Grad-CAM finds its layer by running the model once;\n"
           "'Grad-CAM, layer' is given it, as a loop over frames would do.)")
+    if not a.no_loop:
+        drive_loops(a.checkpoint, a.loop_steps, a.rounds)
 
 
 if __name__ == "__main__":

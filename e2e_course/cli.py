@@ -28,6 +28,7 @@ COMMANDS = {
     "evaluate": ("evaluate", "drive held-out episodes and score a model or a baseline (JSON metrics)", ()),
     "compare": ("compare", "the paired difference of two evaluations on the same seeds, with its interval", ()),
     "drive": ("drive", "let a trained model drive one episode, optionally saved as a video", ()),
+    "explain": ("explain", "where a model looks: saliency maps, their sanity check, the share per scene class", ()),
     "pipeline": ("pipeline", "the whole course: collect, train, evaluate, write a report", ()),
     "fetch-weights": ("fetch_weights", "download VGG-19's ImageNet weights for offline use", ()),
     "gamepad-test": ("gamepad", "show an Xbox pad's sticks and buttons, calibrate and save the mapping", ()),

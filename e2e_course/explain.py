@@ -484,23 +484,37 @@ def rank_correlation(maps_a, maps_b) -> float:
 
 @dataclass(frozen=True)
 class RandomizationCheck:
-    """The model-randomisation test: a faithful map must change when the weights are random."""
+    """The model-randomisation test: a faithful map must change when the weights are random.
+
+    ``frames``: maps compared; ``empty``: frames where the trained model's map was all zero,
+    left out of the correlation (an empty map ranks nothing, so it would count as a change).
+    With every map empty the check cannot tell: ``correlation`` is NaN and it does not pass.
+    """
     method: str
     correlation: float
     threshold: float
+    frames: int = 0
+    empty: int = 0
+
+    @property
+    def decided(self) -> bool:
+        return bool(np.isfinite(self.correlation))
 
     @property
     def passed(self) -> bool:
-        return self.correlation < self.threshold
+        return self.decided and self.correlation < self.threshold
 
     @property
     def verdict(self) -> str:
+        if not self.decided:
+            return f"{self.method} cannot tell: the trained model's map is empty on all {self.frames} frames"
         what = "passes" if self.passed else "fails"
         why = "the map depends on what the model learned" if self.passed else \
             "a model that learned nothing gives much the same map: it shows the input, not the model"
         relation = "<" if self.passed else ">="
+        left_out = f" ({self.empty} of {self.frames} empty maps left out)" if self.empty else ""
         return f"{self.method} {what}: rank correlation {self.correlation:.2f} {relation} {self.threshold} " \
-               f"with a re-initialised copy; {why}"
+               f"with a re-initialised copy{left_out}; {why}"
 
 
 def randomization_check(model: nn.Module, x, method: str = "vbp", output: int = 0, *, seed: int = 0,
@@ -509,12 +523,15 @@ def randomization_check(model: nn.Module, x, method: str = "vbp", output: int = 
 
     Every layer is re-initialised at once (Adebayo et al.'s full randomisation, not their
     layer-by-layer cascade). Passes below ``threshold`` (:data:`RANDOMIZATION_THRESHOLD`).
+    Frames where the trained model's map is empty are left out (see :class:`RandomizationCheck`).
     ``options``: passed to :func:`saliency` (``sign``, ``layers``, ``window``, ``stride``).
     """
     options["layers"] = _layer_names(model, options.get("layers"))
     trained = saliency(model, x, method, output, **options)
     randomised = saliency(randomized_copy(model, seed), x, method, output, **options)
-    return RandomizationCheck(method, rank_correlation(trained, randomised), float(threshold))
+    lit = trained.reshape(len(trained), -1).max(axis=1) > 0
+    correlation = rank_correlation(trained[lit], randomised[lit]) if lit.any() else float("nan")
+    return RandomizationCheck(method, correlation, float(threshold), len(trained), int((~lit).sum()))
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ def add_arguments(p) -> None:
     add_scenario(p)
     add_view(p)
     add_inference(p)
+    add_saliency_arguments(p)
     add_gta_arguments(p)
     add_takeover_arguments(p)
 
@@ -63,9 +64,11 @@ def _drive(args, driver, backend) -> int:
     from ..presets import EVAL_SEED_BASE
     from ..video import VideoObserver, save_video
     observers = [TraceObserver()]
+    saliency = saliency_overlay(args, driver)
     if args.video:
         inset = backend.topdown if getattr(backend, "view", None) == "dashcam" else None
-        observers.append(VideoObserver(stride=1, scale=3 if inset else 2, title=f"{driver.kind} drives", inset=inset))
+        observers.append(VideoObserver(stride=1, scale=3 if inset else 2, title=f"{driver.kind} drives", inset=inset,
+                                       saliency=saliency))
     takeovers = takeover_recorder(args, backend, driver)
     episode, seed = 0, args.seed if args.seed is not None else EVAL_SEED_BASE
     if takeovers is not None:
@@ -87,6 +90,27 @@ def _drive(args, driver, backend) -> int:
         path = save_video(observers[1].frames, args.video, fps=backend.fps)
         print(f"video written to {path}")
     return 0
+
+
+# -- why it steers: the saliency map drawn live (notebook 06) -------------------------------------
+def add_saliency_arguments(p) -> None:
+    p.add_argument("--saliency", metavar="METHOD", default=None,
+                   help="with --video: draw the model's saliency map over each frame, live: vbp (VisualBackProp, "
+                        "a forward pass, no gradient), gradcam (Grad-CAM of the steering) or occlusion (slow)")
+
+
+def saliency_overlay(args, driver):
+    """For ``--saliency``: the callable ``VideoObserver`` draws each frame with (None without it)."""
+    method = getattr(args, "saliency", None)
+    if method is None:
+        return None
+    from ..errors import CourseError
+    from ..saliency import Explainer, check_method
+    check_method(method, "--saliency")
+    if not args.video:
+        raise CourseError("--saliency draws the map on the video: add --video out.gif (or out.mp4)")
+    model_driver = driver if hasattr(driver, "config") else driver.model     # a supervised driver wraps it
+    return Explainer.from_driver(model_driver, method)
 
 
 # -- the game: grab it as the model learned it ---------------------------------------------------

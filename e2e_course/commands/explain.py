@@ -1,0 +1,122 @@
+"""``e2e-course explain``: where a trained model looks, on dataset frames or on frames the expert
+drives (notebook 06). Writes one overlay PNG per frame, a summary figure and ``explain.json``."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .common import add_preset
+
+DEFAULT_FRAMES = 8
+
+
+def add_arguments(p) -> None:
+    p.description += (" Writes DIR/overlay-NN.png (the map over each frame; the region the model does not see "
+                      "is dimmed), DIR/summary.png (frames, maps, and with --seed the share of saliency on each "
+                      "scene class) and DIR/explain.json (predictions, the randomisation sanity check, the shares).")
+    p.add_argument("--checkpoint", required=True, metavar="CKPT")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--data", metavar="DIR", help="explain frames of this dataset (the checkpoint's view and "
+                                                      "frame size; no class maps)")
+    source.add_argument("--seed", type=int, help="let the scripted expert drive from this seed (45/20/35 mix) and "
+                                                 "explain its frames; on the dashcam each comes with its class map")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the PNGs and explain.json")
+    p.add_argument("--method", default="vbp",
+                   help="vbp (VisualBackProp: a forward pass, no gradient), gradcam (Grad-CAM) or occlusion "
+                        "(model-agnostic, ~190 forward passes a frame); default vbp")
+    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES,
+                   help=f"frames to explain, spread over the expert's strategies (default {DEFAULT_FRAMES})")
+    p.add_argument("--output", default="steering", help="the output Grad-CAM and occlusion explain: steering "
+                                                        "(default) or throttle; VisualBackProp has one map for both")
+    add_preset(p)
+
+
+def run(args) -> int:
+    from ..checkpoint import load_checkpoint
+    from ..saliency import check_method, check_output
+    check_method(args.method)
+    check_output(args.output)
+    if args.frames < 1:
+        from ..explain import ExplainError
+        raise ExplainError(f"--frames must be at least 1, got {args.frames}")
+    obj = load_checkpoint(args.checkpoint)
+    dataset = open_matching_dataset(args.data, obj["meta"], args.checkpoint) if args.data else None
+    return explain(args, obj, dataset)
+
+
+def open_matching_dataset(folder, meta: dict, checkpoint):
+    """The dataset at ``folder``, refused (naming both) unless its view and frame size are the checkpoint's."""
+    from ..dataset import dataset_view, open_dataset
+    from ..explain import ExplainError
+    ds = open_dataset(folder)
+    view, shape = dataset_view(ds.manifest), tuple(ds.frame_shape)
+    want_view, want_shape = meta.get("view"), tuple(meta.get("frame_shape") or shape)
+    if (want_view is not None and view != want_view) or shape != want_shape:
+        raise ExplainError(f"--data {folder}: {view!r} view, frames {shape}; the checkpoint {checkpoint} was trained "
+                           f"on the {want_view!r} view, frames {want_shape}: explain it on frames like its own")
+    return ds
+
+
+def frames_for(args, meta: dict, dataset):
+    """The frames to explain: picked from ``dataset``, or rendered while the expert drives."""
+    from ..explain import ExplainError
+    from ..saliency import GROUPS, drive_expert, frames_from_dataset
+    if dataset is not None:
+        return frames_from_dataset(dataset, args.frames)
+    if meta.get("backend", "highway") != "highway":
+        raise ExplainError(f"--seed drives highway-env, but {args.checkpoint} was trained on {meta['backend']!r} "
+                           "frames: use --data with a dataset of them")
+    per_strategy = -(-args.frames // len(GROUPS))
+    return drive_expert(args.seed, per_strategy=per_strategy, preset=args.preset,
+                        view=meta.get("view") or "dashcam").pick(args.frames)
+
+
+def explain(args, obj: dict, dataset) -> int:
+    import cv2
+
+    from ..checkpoint import model_from_checkpoint
+    from ..explain import randomization_check
+    from ..files import atomic_write_json
+    from ..preprocess import PreprocessConfig
+    from ..saliency import METHOD_LABELS, SHARE_CLASSES, Explainer, class_shares, plot_maps
+    meta, t0 = obj["meta"], time.perf_counter()
+    kind = meta["model_kind"]
+    ex = Explainer(model_from_checkpoint(obj, args.checkpoint), PreprocessConfig.from_dict(meta["preprocess"]),
+                   args.method, args.output, kind, threads=1 if kind == "pilotnet" else None)
+    frames = frames_for(args, meta, dataset)
+    x = ex.inputs(frames.frames)
+    maps = ex.maps_of_inputs(x)
+    predicted = ex.predict(frames.frames)
+    check = randomization_check(ex.model, x, args.method, ex.output, layers=ex.layers_for(args.method, x))
+    shares = class_shares(maps, ex.class_maps(frames.class_maps), frames.strategies) \
+        if frames.class_maps is not None else None
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i, (frame, m) in enumerate(zip(frames.frames, maps)):
+        name = f"overlay-{i:02d}.png"
+        img = cv2.resize(ex.overlay(frame, m), None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+        cv2.imwrite(str(out / name), img[..., ::-1])
+        rows.append({"image": name, "strategy": str(frames.strategies[i]),
+                     "label": [float(v) for v in frames.controls[i]], "predicted": [float(v) for v in predicted[i]],
+                     "empty_map": bool(m.max() <= 0)})
+    label = f"{METHOD_LABELS[args.method]}" + ("" if args.method == "vbp" else f" ({args.output})")
+    titles = [f"{r['strategy']}: pred {r['predicted'][0]:+.0f}" for r in rows]
+    fig = plot_maps(frames.frames, {label: maps}, ex, titles, shares=shares,
+                    suptitle=f"{kind}, {frames.source}: {check.verdict.split(';')[0]}")
+    fig.savefig(out / "summary.png", dpi=90)
+    summary = {"checkpoint": str(args.checkpoint), "model_kind": kind, "method": args.method, "output": args.output,
+               "source": frames.source, "view": frames.view, "frames": rows,
+               "randomization": {"correlation": check.correlation, "threshold": check.threshold,
+                                 "passed": check.passed, "verdict": check.verdict},
+               "class_shares": shares.to_json(SHARE_CLASSES) if shares is not None else None,
+               "seconds": time.perf_counter() - t0}
+    atomic_write_json(out / "explain.json", summary)
+    print(f"{kind}, {label}, {len(rows)} frames of the {frames.source}: overlays, summary.png and explain.json "
+          f"written to {out}")
+    print(f"sanity check: {check.verdict}")
+    if shares is not None:
+        top = sorted(shares["all"].values(), key=lambda s: -s.saliency)[:3]
+        print("most salient classes: " + "; ".join(str(s) for s in top))
+    return 0
