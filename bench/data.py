@@ -5,7 +5,7 @@
 Pipeline = read from the memory-mapped shards + augment (flip, darken) + preprocess + batch,
 through :func:`e2e_course.data.make_loader`. Training = PilotNet forward + backward + Adam
 step on batches of the same size. Also preprocess latency per frame (p50, p95).
-Target (issue 3): pipeline >= 5x training.
+Target: the pipeline at least 5x faster than training, so training is never input-bound.
 """
 from __future__ import annotations
 
