@@ -8,20 +8,9 @@ from __future__ import annotations
 
 import math
 
+from .answers import integer, verdict
+
 EXERCISE_PITCH_DEG = 3.0          # exercise 1: a camera pitched less than the default 5.3 deg
-
-
-def _verdict(ok: bool, right: str, hint: str) -> bool:
-    print(("right: " + right) if ok else ("not yet: " + hint))
-    return ok
-
-
-def _integer(x) -> int | None:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return int(v) if math.isfinite(v) and v == int(v) else None
 
 
 def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
@@ -29,43 +18,43 @@ def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
     whose camera is pitched ``pitch_deg`` down (everything else default): from 6 rows above the
     first all-ground row to the bottom of the frame."""
     from ..camera import Camera
-    t, b = _integer(top), _integer(bottom)
+    t, b = integer(top), integer(bottom)
     if t is None or b is None:
-        return _verdict(False, "", "give two whole row numbers, e.g. check_crop_rows(22, 88)")
+        return verdict(False, "", "give two whole row numbers, e.g. check_crop_rows(22, 88)")
     cam = Camera(pitch_deg=pitch_deg)
     want_t, want_b = cam.crop_rows()
     if (t, b) == (want_t, want_b):
-        return _verdict(True, f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
-                              f"the first ground row {cam.first_ground_row}, minus 6 rows for the tops of far cars; "
-                              f"{want_b - want_t} rows, stretched to 66 by the resize", "")
+        return verdict(True, f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
+                             f"the first ground row {cam.first_ground_row}, minus 6 rows for the tops of far cars; "
+                             f"{want_b - want_t} rows, stretched to 66 by the resize", "")
     if b != want_b:
-        return _verdict(False, "", "the crop keeps everything down to the last row of the 88-row frame (no bonnet)")
+        return verdict(False, "", "the crop keeps everything down to the last row of the 88-row frame (no bonnet)")
     if (t, b) == Camera().crop_rows():
-        return _verdict(False, "", f"22:88 is the default camera's (5.3 deg); a camera pitched {pitch_deg:g} deg sees the "
-                                   "horizon lower in the frame")
+        return verdict(False, "", f"22:88 is the default camera's (5.3 deg); a camera pitched {pitch_deg:g} deg sees the "
+                                  "horizon lower in the frame")
     if t in (want_t - 1, want_t + 1):
-        return _verdict(False, "", "one row off: the first ground row is floor(horizon) + 1, with the horizon at "
-                                   "cy - f tan(pitch)")
+        return verdict(False, "", "one row off: the first ground row is floor(horizon) + 1, with the horizon at "
+                                  "cy - f tan(pitch)")
     if t == cam.first_ground_row:
-        return _verdict(False, "", "keep 6 rows above the first ground row: far cars stick up above the horizon")
-    return _verdict(False, "", "f = 100 / tan(30 deg) px, cy = 43.5; horizon row = cy - f tan(pitch)")
+        return verdict(False, "", "keep 6 rows above the first ground row: far cars stick up above the horizon")
+    return verdict(False, "", "f = 100 / tan(30 deg) px, cy = 43.5; horizon row = cy - f tan(pitch)")
 
 
 def check_flip_axes(dashcam_axis, heading_axis) -> bool:
     """Exercise 2: the numpy axis ``flip`` mirrors for a dashcam frame and for a top-down
     ``heading`` frame (0 = rows, 1 = columns)."""
     from ..augment import lateral_axis
-    d, h = _integer(dashcam_axis), _integer(heading_axis)
+    d, h = integer(dashcam_axis), integer(heading_axis)
     if d is None or h is None:
-        return _verdict(False, "", "give two axes, each 0 (rows) or 1 (columns)")
+        return verdict(False, "", "give two axes, each 0 (rows) or 1 (columns)")
     want = lateral_axis("dashcam"), lateral_axis("heading")
     if (d, h) == want:
-        return _verdict(True, "the car's left and right are the dashcam's columns but the top-down frame's rows "
-                              "(its road runs to the right): flip the wrong one and the road ends up behind the car "
-                              "or the sky under it", "")
+        return verdict(True, "the car's left and right are the dashcam's columns but the top-down frame's rows "
+                             "(its road runs to the right): flip the wrong one and the road ends up behind the car "
+                             "or the sky under it", "")
     if (d, h) == want[::-1]:
-        return _verdict(False, "", "swapped: which image axis runs across the car in each view?")
-    return _verdict(False, "", "in the dashcam the road runs up the image; in the heading view it runs to the right")
+        return verdict(False, "", "swapped: which image axis runs across the car in each view?")
+    return verdict(False, "", "in the dashcam the road runs up the image; in the heading view it runs to the right")
 
 
 def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
@@ -75,26 +64,26 @@ def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
     from ..balance import BalanceConfig, balance_dataset
     from ..dataset import DatasetError, open_dataset
     from ..notebook import run_folder, shown
-    count = _integer(n)
+    count = integer(n)
     if count is None:
-        return _verdict(False, "", "give a whole number of frames: len(idx) for idx, report = balance_dataset(...)")
+        return verdict(False, "", "give a whole number of frames: len(idx) for idx, report = balance_dataset(...)")
     data = data if data is not None else run_folder() / "data"
     try:
         ds = open_dataset(data)
     except (DatasetError, OSError) as exc:
-        return _verdict(False, "", f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
-                                   "e2e_course.notebook.ensure_data(), first")
+        return verdict(False, "", f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
+                                  "e2e_course.notebook.ensure_data(), first")
     config = config or BalanceConfig(hist_bins=21)
     idx, report = balance_dataset(ds, config, seed=seed)
     if count == len(idx):
-        return _verdict(True, f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}", "")
+        return verdict(True, f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}", "")
     if count == len(ds):
-        return _verdict(False, "", "that is the dataset before balancing")
+        return verdict(False, "", "that is the dataset before balancing")
     plain = len(balance_dataset(ds, BalanceConfig(), seed=seed)[0])
     if count == plain and config != BalanceConfig():
-        return _verdict(False, "", "that is the default balancing; the exercise adds hist_bins=21")
-    return _verdict(False, "", "balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0) returns (idx, report); "
-                               "report.steps lists the frames after each step")
+        return verdict(False, "", "that is the default balancing; the exercise adds hist_bins=21")
+    return verdict(False, "", "balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0) returns (idx, report); "
+                              "report.steps lists the frames after each step")
 
 
 def dusk_factor(seed: int = 0) -> float:
@@ -123,12 +112,12 @@ def check_dusk_factor(factor, seed: int = 0) -> bool:
     except (TypeError, ValueError):
         pass
     if f is None or not math.isfinite(f):
-        return _verdict(False, "", "give one number, the factor passed to darken(frame, controls, factor)")
+        return verdict(False, "", "give one number, the factor passed to darken(frame, controls, factor)")
     want = dusk_factor(seed)
     if abs(f - want) <= 0.03:
-        return _verdict(True, f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
-                              "changes the sky, which a uniform darken cannot, so it is an approximation", "")
+        return verdict(True, f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
+                             "changes the sky, which a uniform darken cannot, so it is an approximation", "")
     if f > 1:
-        return _verdict(False, "", "darken multiplies the brightness: a factor above 1 brightens")
-    return _verdict(False, "", "render both (scenario lighting 'day' and 'dusk', same seed), take the mean of the "
-                               "cropped rows of each and divide")
+        return verdict(False, "", "darken multiplies the brightness: a factor above 1 brightens")
+    return verdict(False, "", "render both (scenario lighting 'day' and 'dusk', same seed), take the mean of the "
+                              "cropped rows of each and divide")
