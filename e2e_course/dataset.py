@@ -188,6 +188,11 @@ class DrivingDataset:
     def __len__(self) -> int:
         return int(self._starts[-1])
 
+    def folder_of_frames(self) -> np.ndarray:
+        """Per frame, the position of its folder in :attr:`roots` (0 for a single folder)."""
+        folder = {root: k for k, root in enumerate(self.roots)}
+        return np.repeat([folder[s.root] for s in self.shards], np.diff(self._starts)).astype(np.int64)
+
     def locate(self, i: int) -> tuple[Shard, int]:
         """(shard, index inside it) of global frame ``i``."""
         if not 0 <= i < len(self):

@@ -2,7 +2,8 @@
 (notebook 04; ``e2e-course pipeline --iterations K``).
 
 Round 0 is the pipeline's run (its data and models). Each later round improves the data one
-of two ways and retrains every model from scratch on everything collected so far:
+of two ways and retrains every model from scratch on everything collected so far (round 0's
+validation frames stay the validation set of every round; every frame a round adds trains):
 
 * ``mix`` (the paper's way): the dominant failure of the last round picks a new strategy mix
   (:func:`~e2e_course.evaluate.propose_mix`: more recovery frames when cars leave their lane,
@@ -72,8 +73,10 @@ def _evaluate(models: dict, out: Path, preset, levels, view, workers, progress, 
 
 
 def _train(data, kind, run_dir, preset, seed, progress, log) -> str:
+    """Train on round 0's data (split and capped as the pipeline did, so every round validates on
+    the same frames) plus every frame the rounds added (all of them train)."""
     from .pipeline import train_one
-    return train_one(data, kind, run_dir, preset, seed, None, False, progress, log)["checkpoint"]
+    return train_one(data, kind, run_dir, preset, seed, None, False, progress, log, split_folders=1)["checkpoint"]
 
 
 DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")

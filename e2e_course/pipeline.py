@@ -38,8 +38,10 @@ def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, li
     return kinds, notes
 
 
-def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_random_init: bool, progress, log) -> dict:
-    """Train one model (or resume it); returns what the report needs, kept as pipeline_done.json."""
+def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_random_init: bool, progress, log,
+              **overrides) -> dict:
+    """Train one model (or resume it); returns what the report needs, kept as pipeline_done.json.
+    ``overrides`` are :class:`~e2e_course.train.TrainConfig` fields."""
     from .train import train
     done = _done(run_dir / "pipeline_done.json")
     if done is not None:
@@ -48,7 +50,7 @@ def train_one(data, kind: str, run_dir: Path, preset, seed: int, weights, allow_
     log(f"[2/5] train {kind} -> {shown(run_dir)}")
     r = train(data, kind, run_dir, preset=preset, resume=(run_dir / "last.pt").exists(), seed=seed,
               weights=weights if kind == "vgg19" else None, allow_random_init=allow_random_init, progress=progress,
-              log=log)
+              log=log, **overrides)
     rs, rt = r.best_rmse
     w = r.info.get("weights") or {}
     done = {"best_epoch": r.best_epoch, "best_val_loss": r.best_val_loss, "rmse_steering": rs, "rmse_throttle": rt,

@@ -79,6 +79,7 @@ class TrainConfig:
     train_frames: int | None = None       # cap on each side of the split (random frames within it)
     val_frames: int | None = None
     val_fraction: float | None = None     # None: train_frames : val_frames
+    split_folders: int | None = None      # only the first N folders are split and capped; later ones all train
     colour: str | None = None             # None: the model's own (DEFAULT_COLOUR)
     model_config: dict = field(default_factory=dict)
     balance: BalanceConfig | None = BalanceConfig()
@@ -122,11 +123,17 @@ def prepare_indices(ds, config: TrainConfig):
     """(train indices after balancing, val indices, balance report): the frames every model shares.
 
     Episode-level split at the train:val ratio; each side capped at the frame counts (random
-    frames within the side); balancing on the training side only.
+    frames within the side); balancing on the training side only. With ``split_folders=N`` only
+    the first N folders are split and capped; every frame of a later folder trains (the data a
+    round of notebook 04's iterations adds), so every round validates on the same frames.
     """
     ratio = (config.train_frames or 70_000, config.val_frames or 15_000)
-    split = split_by_episode(ds, val_fraction=config.val_fraction, ratio=ratio, seed=config.seed)
-    train_idx = _subset(split.train, config.train_frames, config.seed)
+    pool, added = None, np.zeros(0, np.int64)
+    if config.split_folders is not None:
+        folder = ds.folder_of_frames()
+        pool, added = np.flatnonzero(folder < config.split_folders), np.flatnonzero(folder >= config.split_folders)
+    split = split_by_episode(ds, val_fraction=config.val_fraction, ratio=ratio, seed=config.seed, indices=pool)
+    train_idx = np.union1d(_subset(split.train, config.train_frames, config.seed), added)
     val_idx = _subset(split.val, config.val_frames, config.seed + 1)
     report = None
     if config.balance is not None:

@@ -37,7 +37,9 @@ def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
     assert len(mix_data) == 60 and len(dagger) == 60 and set(dagger.strategies) == {"dagger"}
     assert dagger.manifest["settings"]["beta"] == 0.5
     hist = json.loads((root / "dagger" / "round-1" / "pilotnet" / "history.json").read_text())
-    assert hist["info"]["train_frames"] > 0 and len(hist["info"]["dataset"]) > 0
+    round0 = json.loads((tmp_path / "pilotnet" / "history.json").read_text())["info"]
+    assert len(hist["info"]["dataset"]) > 0 and hist["info"]["val_frames"] == round0["val_frames"]
+    assert hist["info"]["train_frames"] > round0["train_frames"]        # every added frame trains
     assert (root / "fig9.png").read_bytes()[:4] == b"\x89PNG" and "round 1" in (root / "report.md").read_text()
     logs2 = []
     again = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs2.append)

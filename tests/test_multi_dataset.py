@@ -1,4 +1,6 @@
 """Datasets of many folders read as one: agreement checked, episodes kept apart, split across them."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from fakes import DriftBackend, PatternBackend, WavyDriver, record_wavy
@@ -44,3 +46,17 @@ def test_folders_of_another_view_or_frame_shape_do_not_mix(tmp_path):
     rec.close()
     with pytest.raises(DatasetError, match="frame_shape"):
         open_dataset([a, tmp_path / "c"])
+
+
+def test_split_folders_keeps_validation_and_trains_on_every_added_frame(tmp_path):
+    from e2e_course.train import TrainConfig, prepare_indices
+    a, b = record_wavy(tmp_path / "a", episodes=4, steps=6), record_wavy(tmp_path / "b", episodes=3, steps=5)
+    cfg = TrainConfig(train_frames=10, val_frames=5, balance=None, seed=3)
+    alone_train, alone_val, _ = prepare_indices(open_dataset(a), cfg)
+    both = open_dataset([a, b])
+    np.testing.assert_array_equal(both.folder_of_frames(), [0] * 24 + [1] * 15)
+    train, val, _ = prepare_indices(both, replace(cfg, split_folders=1))
+    np.testing.assert_array_equal(val, alone_val)                      # the same validation frames
+    np.testing.assert_array_equal(train, np.concatenate([alone_train, np.arange(24, 39)]))   # + all of b
+    mixed_train, mixed_val, _ = prepare_indices(both, cfg)              # without it b is split and capped too
+    assert len(mixed_train) == 10 and len(np.setdiff1d(np.arange(24, 39), mixed_train)) > 0
