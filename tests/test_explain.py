@@ -27,13 +27,7 @@ from e2e_course.explain import (
 )
 from e2e_course.models import INPUT_SHAPE, PilotNet, VGG19Transfer
 
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def ones_conv(stride=1, padding=0, kernel=3):

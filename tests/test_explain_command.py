@@ -15,12 +15,7 @@ JSON_KEYS = {"checkpoint", "model_kind", "method", "output", "source", "view", "
              "class_shares", "seconds"}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def checkpoint(path, view="dashcam", shape=(88, 200, 3)):
