@@ -130,7 +130,7 @@ def job_settings(level: str, preset, view: str, spec: dict) -> dict:
     """What a result depends on; a model is named by its checkpoint's content, not its path."""
     driver = dict(spec)
     if "checkpoint" in driver:
-        from .weights import file_sha256
+        from .files import file_sha256
         driver["checkpoint"] = "sha256:" + file_sha256(driver["checkpoint"])[:16]
     return {"level": level, "scenario": level_scenario(level, preset), "seeds": level_seeds(level, preset.eval_episodes),
             "duration_s": preset.eval_seconds, "view": view, "driver": driver, "preset": preset.name}

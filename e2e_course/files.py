@@ -6,9 +6,11 @@ readers see the old file or the new one, never a torn one. Taught in notebook 01
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -79,3 +81,35 @@ def shown(path) -> str:
         return str(path.relative_to(root))
     except ValueError:
         return path.name
+
+
+@lru_cache(maxsize=8)
+def _sha256_cached(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_sha256(path) -> str:
+    """sha256 of a file (remembered while its size and modification time stay the same)."""
+    st = os.stat(path)
+    return _sha256_cached(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+def read_state_dict(path, error=ValueError) -> dict:
+    """A state_dict file, read with ``torch.load(weights_only=True)``; ``error`` (the caller's
+    error class) names the path when the file is missing, unreadable or not a dict of tensors."""
+    import torch
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: weights file not found")
+    try:
+        raw = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        first = (str(exc).split(". ")[0].splitlines() or [""])[0]
+        raise error(f"{path}: cannot read weights ({type(exc).__name__}: {first})") from None
+    if not isinstance(raw, dict) or not all(isinstance(v, torch.Tensor) for v in raw.values()):
+        raise error(f"{path}: not a state_dict (expected a dict of tensors, got {type(raw).__name__})")
+    return raw

@@ -14,17 +14,17 @@ different file (:func:`restore_backbone`).
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import warnings
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import torch
 from torch import nn
 
 from .errors import CourseError
+from .files import file_sha256
+from .files import read_state_dict as _read_file
 
 WEIGHTS_NAME = "VGG19_Weights.IMAGENET1K_V1"
 
@@ -59,35 +59,9 @@ class WeightsInfo:
         return "ImageNet" if self.pretrained else "random filters"
 
 
-# -- files ----------------------------------------------------------------------------------------
-@lru_cache(maxsize=8)
-def _sha256_cached(path: str, size: int, mtime_ns: int) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def file_sha256(path) -> str:
-    """sha256 of a file (remembered while its size and modification time stay the same)."""
-    st = os.stat(path)
-    return _sha256_cached(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
-
-
 def read_state_dict(path) -> dict:
     """A state_dict file, read with ``torch.load(weights_only=True)``; clear errors naming the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"{path}: weights file not found")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise WeightsError(f"{path}: cannot read weights ({type(exc).__name__}: "
-                           f"{(str(exc).split('. ')[0].splitlines() or [''])[0]})") from None
-    if not isinstance(raw, dict) or not all(isinstance(v, torch.Tensor) for v in raw.values()):
-        raise WeightsError(f"{path}: not a state_dict (expected a dict of tensors, got {type(raw).__name__})")
-    return raw
+    return _read_file(path, WeightsError)
 
 
 # -- VGG-19 -----------------------------------------------------------------------------------------
