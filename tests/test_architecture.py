@@ -63,3 +63,23 @@ def test_help_imports_neither_torch_nor_highway_env():
             "print('MODULES', 'torch' in sys.modules, 'highway_env' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "MODULES False False" in out and "collect" in out and "pipeline" in out
+
+
+MAX_FUNCTION_LINES = 80
+
+
+def function_lengths():
+    """(lines, "module:function") of every function and method in the package, longest first."""
+    out = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out.append((node.end_lineno - node.lineno + 1, f"{path.relative_to(PACKAGE)}:{node.name}"))
+    return sorted(out, reverse=True)
+
+
+def test_no_function_is_longer_than_a_lesson_can_show():
+    lengths = function_lengths()
+    assert len(lengths) > 100                                   # the walk found the package's functions
+    too_long = [(n, where) for n, where in lengths if n > MAX_FUNCTION_LINES]
+    assert not too_long, f"functions over {MAX_FUNCTION_LINES} lines: {too_long}"
