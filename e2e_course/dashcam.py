@@ -409,7 +409,8 @@ class DashcamRenderer:
         self._deltas = np.ascontiguousarray((surfaces[1:] - surfaces[0]).T)       # (3 channels, 3 layers)
         base = (g * fog)[None] * haze[:, None, None] + (1 - g)[None] * sky_horizon[:, None, None]
         self._base = base.astype(np.float32)                                      # (3, rows, W) planar
-        self._base_grass = (base + weight[None] * self._grass[:, None, None]).astype(np.float32)
+        self._base_grass = np.ascontiguousarray(                                  # (rows, W, 3) interleaved
+            (base + weight[None] * self._grass[:, None, None]).astype(np.float32).transpose(1, 2, 0))
         far, near_x = self.max_distance_m, float(gx[-1].min()) - 1.0
         tan_half = math.tan(math.radians(cam.hfov_deg) / 2)
         self._view_car = np.array([[near_x, -3.0], [near_x, 3.0], [far, far * tan_half + 3], [far, -far * tan_half - 3]])
@@ -602,18 +603,18 @@ class DashcamRenderer:
             weight, base = self._ground_weight, self._base_grass
         else:
             weight = self._ground_weight * layers["shade"]
-            base = self._base + weight[None] * self._grass[:, None, None]
-        mark = layers["marking"] * weight
+            base = cv2.merge(list(self._base + weight[None] * self._grass[:, None, None]))
+        stacked = np.empty((3, *weight.shape), np.float32)      # shoulder, road, marking weights
+        mark = np.multiply(layers["marking"], weight, out=stacked[2])
         rest = weight - mark
-        road = layers["road"] * rest
+        road = np.multiply(layers["road"], rest, out=stacked[1])
         rest -= road
-        shoulder = layers["shoulder"] * rest
-        stacked = np.stack([shoulder, road, mark]).reshape(3, -1)
-        planes = (self._deltas @ stacked).reshape(base.shape)
-        planes += base
+        np.multiply(layers["shoulder"], rest, out=stacked[0])
+        rgb = stacked.reshape(3, -1).T @ self._deltas.T          # (pixels, 3): RGB interleaved
+        rgb += base.reshape(-1, 3)
         frame = np.empty(self.frame_shape, np.uint8)
         frame[:self._r0] = self._sky[:self._r0]
-        frame[self._r0:] = cv2.merge([cv2.convertScaleAbs(p) for p in planes])
+        frame[self._r0:] = cv2.convertScaleAbs(rgb.reshape(base.shape))
         return frame
 
     def _ground_labels(self, layers: dict) -> np.ndarray:
@@ -632,8 +633,8 @@ class DashcamRenderer:
         ex, ey, heading = pose
         c, s = math.cos(heading), math.sin(heading)
         view = self._view_car @ np.array([[c, s], [-s, c]]) + (ex, ey)
-        lo_x, lo_y = view.min(axis=0)
-        hi_x, hi_y = view.max(axis=0)
+        lo_x, lo_y = view.min(axis=0).tolist()
+        hi_x, hi_y = view.max(axis=0).tolist()
         cache = self._network_cache(network)
         if hasattr(network, "segments") and hasattr(network, "candidate_segments"):
             edges = [network.segments[k] for k in network.candidate_segments((lo_x + hi_x) / 2,
@@ -689,18 +690,19 @@ class DashcamRenderer:
         cam = self.camera
         depth = points[:, 2]
         ahead = depth > 0.05
-        if not ahead.any():
+        count = int(np.count_nonzero(ahead))
+        if count == 0:
             return None
-        every = bool(ahead.all())
+        every = count == len(depth)
         if not every:
             points, depth = points[ahead], depth[ahead]
-        u = points[:, 0] / depth
-        v = points[:, 1] / depth
+        uv = points[:, :2] / depth[:, None]
+        (u_min, v_min), (u_max, v_max) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
         f = cam.focal_px
-        if every and (cam.cx + f * u.max() < -2 or cam.cx + f * u.min() > cam.width + 1):
+        if every and (cam.cx + f * u_max < -2 or cam.cx + f * u_min > cam.width + 1):
             return None
-        top = max(self._r0, math.floor(cam.cy + f * v.min()) - 1)
-        bottom = cam.height if not every else min(cam.height, math.ceil(cam.cy + f * v.max()) + 2)
+        top = max(self._r0, math.floor(cam.cy + f * v_min) - 1)
+        bottom = cam.height if not every else min(cam.height, math.ceil(cam.cy + f * v_max) + 2)
         return (top, bottom) if top < bottom else None
 
     # -- vehicles --------------------------------------------------------------------------
@@ -728,24 +730,11 @@ class DashcamRenderer:
         if boxes is None:
             return
         paints = self.lighting.lit([self.colour_of(others[i]) for i in boxes.index])
-        face_rgb = (paints[:, None, :] * boxes.shades()[..., None]).tolist()
         night = self.lighting.time_of_day == "night"            # tail lights glow at night
-        light_rgb = tuple(float(c) for c in (TAIL_LIGHT_RGB if night else self.lighting.lit(TAIL_LIGHT_RGB)))
-        visible, clipped = boxes.visible.tolist(), boxes.clipped.tolist()
-        lights = (boxes.distance < TAIL_LIGHT_RANGE_M).tolist() if self.tail_lights else [False] * len(paints)
-        for m in boxes.far_to_near():
-            for face in range(5):
-                if not visible[m][face]:
-                    continue
-                if clipped[m][face]:
-                    polygon = _clip_near(boxes.corners[m, _FACE_CORNERS[face]], NEAR_M)
-                    if polygon is not None:
-                        self._fill(frame, label_map, _pixels(self.camera, polygon), face_rgb[m][face])
-                else:
-                    self._fill(frame, label_map, boxes.face_pixels[m, face], face_rgb[m][face])
-            if lights[m] and visible[m][_REAR] and not clipped[m][_REAR]:
-                self._fill(frame, label_map, boxes.light_pixels[m, 0], light_rgb)
-                self._fill(frame, label_map, boxes.light_pixels[m, 1], light_rgb)
+        light_rgb = TAIL_LIGHT_RGB if night else self.lighting.lit(TAIL_LIGHT_RGB)
+        lights = boxes.distance < TAIL_LIGHT_RANGE_M if self.tail_lights else np.zeros(len(paints), bool)
+        for pixels, colour in boxes.polygons(paints, light_rgb, lights):
+            self._fill(frame, label_map, pixels, colour)
 
     @staticmethod
     def _fill(frame, label_map, pixels, colour) -> None:
@@ -765,6 +754,7 @@ _POINT_BASIS = np.stack([np.ones(len(_POINTS)), _POINTS[:, 0], _POINTS[:, 3], _P
 _FACE_CORNERS = np.array([(0, 2, 3, 1), (4, 6, 7, 5), (0, 4, 5, 1), (2, 6, 7, 3), (1, 3, 7, 5)])
 _FACE_NORMALS = np.array([(-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, 1)], float)
 _REAR = 0
+_POLYGON_CORNERS = np.vstack([_FACE_CORNERS, np.arange(8, 16).reshape(2, 4)])    # 5 faces, 2 tail lights
 
 
 class _Boxes:
@@ -802,14 +792,16 @@ class _Boxes:
         st, ct = math.sin(math.radians(camera.pitch_deg)), math.cos(math.radians(camera.pitch_deg))
         depth = ct * car_x - st * car_z                                         # camera coordinates
         down = -st * car_x - ct * car_z
-        self.corners = np.stack([car_y, down, depth], axis=-1)                  # (M, 16, 3)
-        f, safe = camera.focal_px * 16, np.maximum(depth, NEAR_M)
-        pixels = np.rint(np.dstack([camera.cx * 16 + f * car_y / safe, camera.cy * 16 + f * down / safe]))
-        pixels = pixels.astype(np.int32)                                        # 4 bits of sub-pixel (shift=4)
-        self.face_pixels = np.ascontiguousarray(pixels[:, _FACE_CORNERS])                           # (M, 5, 4, 2)
-        self.light_pixels = np.ascontiguousarray(pixels[:, 8:]).reshape(-1, 2, 4, 2)
-        self.clipped = (depth[:, _FACE_CORNERS] < NEAR_M).any(axis=-1) if depth[:, :8].min() < NEAR_M \
-            else np.zeros((len(x), 5), bool)
+        self._xyz = car_y, down, depth                                          # (M, 16) each
+        uv = np.stack([car_y, down], axis=-1)
+        uv *= camera.focal_px * 16
+        uv /= np.maximum(depth, NEAR_M)[..., None]
+        uv += (camera.cx * 16, camera.cy * 16)
+        pixels = np.rint(uv, out=uv).astype(np.int32)                           # 4 bits of sub-pixel (shift=4)
+        self.polygon_pixels = pixels[:, _POLYGON_CORNERS]                       # (M, 7, 4, 2)
+        self.clipped = np.zeros((len(x), 7), bool)                              # faces across the near plane
+        if depth[:, :8].min() < NEAR_M:
+            self.clipped[:, :5] = (depth[:, _FACE_CORNERS] < NEAR_M).any(axis=-1)
         # back-face culling: the camera in each box's own frame decides which faces it sees
         ox, oy = camera.forward_offset_m - x, -y
         cam_x, cam_y = cr * ox + sr * oy, cr * oy - sr * ox
@@ -822,8 +814,28 @@ class _Boxes:
         self.cos_sin = cr, sr
         self.distance = np.hypot(x - camera.forward_offset_m, y)
 
-    def far_to_near(self) -> list[int]:
-        return np.argsort(-self.distance, kind="stable").tolist()
+    def far_to_near(self) -> np.ndarray:
+        return np.argsort(-self.distance, kind="stable")
+
+    def polygons(self, paints, light_rgb, lights) -> list:
+        """(pixels, RGB) to fill, in drawing order: far to near, per box its visible faces in
+        its shaded paint, then its two tail lights where ``lights`` and the rear face shows."""
+        m = len(self.index)
+        draw = np.empty((m, 7), bool)
+        draw[:, :5] = self.visible
+        draw[:, 5:] = (lights & self.visible[:, _REAR] & ~self.clipped[:, _REAR])[:, None]
+        rgb = np.empty((m, 7, 3))
+        rgb[:, :5] = paints[:, None, :] * self.shades()[..., None]
+        rgb[:, 5:] = light_rgb
+        order = self.far_to_near()
+        rows, kinds = np.nonzero(draw[order])
+        boxes = order[rows]
+        pixels = list(self.polygon_pixels[boxes, kinds])
+        for i in np.flatnonzero(self.clipped[boxes, kinds]):        # clip the face in 3D, then project
+            corners = _FACE_CORNERS[kinds[i]]
+            polygon = _clip_near(np.stack([a[boxes[i], corners] for a in self._xyz], axis=-1), NEAR_M)
+            pixels[i] = None if polygon is None else _pixels(self.camera, polygon)
+        return [(p, c) for p, c in zip(pixels, rgb[boxes, kinds].tolist()) if p is not None]
 
     def shades(self) -> np.ndarray:
         """(M, 5) Lambert shading of each face by its orientation in the ego's frame."""
