@@ -19,6 +19,7 @@ addWeighted where numpy's scalar minimum/maximum are several times slower.
 """
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from dataclasses import dataclass
@@ -781,38 +782,28 @@ class _Boxes:
     def __init__(self, index, x, y, relative_heading, length, width, height, camera: Camera):
         self.index, self.camera = index, camera
         cr, sr = np.cos(relative_heading), np.sin(relative_heading)
-        # car-frame point = centre + R(rel) (x_mult L/2 + x_offset, y_mult W/2): one product for all
-        coeffs = np.empty((2, len(x), 4))
-        coeffs[0, :, 0], coeffs[1, :, 0] = x - camera.forward_offset_m, y      # relative to the camera
-        coeffs[0, :, 1], coeffs[1, :, 1] = cr * length / 2, sr * length / 2
-        coeffs[0, :, 2], coeffs[1, :, 2] = cr, sr
-        coeffs[0, :, 3], coeffs[1, :, 3] = -sr * width / 2, cr * width / 2
-        car_x, car_y = coeffs @ _POINT_BASIS
-        car_z = height * _POINTS[:, 2] - camera.mount_height_m
-        st, ct = math.sin(math.radians(camera.pitch_deg)), math.cos(math.radians(camera.pitch_deg))
-        depth = ct * car_x - st * car_z                                         # camera coordinates
-        down = -st * car_x - ct * car_z
-        self._xyz = car_y, down, depth                                          # (M, 16) each
-        uv = np.stack([car_y, down], axis=-1)
-        uv *= camera.focal_px * 16
-        uv /= np.maximum(depth, NEAR_M)[..., None]
-        uv += (camera.cx * 16, camera.cy * 16)
-        pixels = np.rint(uv, out=uv).astype(np.int32)                           # 4 bits of sub-pixel (shift=4)
-        self.polygon_pixels = pixels[:, _POLYGON_CORNERS]                       # (M, 7, 4, 2)
+        half_l, half_w = length / 2, width / 2
+        x0 = x - camera.forward_offset_m                                       # relative to the camera
+        # car-frame point = centre + R(rel) (x_mult L/2 + x_offset, y_mult W/2), linear in these
+        params = np.array([x0, cr * half_l, cr, -sr * half_w, y, sr * half_l, sr, cr * half_w, np.ones_like(x)]).T
+        self._xyz = xyz = (params @ _box_projection(camera, height)).reshape(-1, 3, 16)   # f x, f down, depth
+        uv = xyz[:, :2] / np.maximum(xyz[:, 2], NEAR_M)[:, None]
+        uv += self._centre(camera)
+        pixels = np.rint(uv, out=uv).astype(np.int32).transpose(0, 2, 1)       # (M, 16, 2), 1/16 px (shift=4)
+        self.polygon_pixels = np.ascontiguousarray(pixels[:, _POLYGON_CORNERS])  # (M, 7, 4, 2)
         self.clipped = np.zeros((len(x), 7), bool)                              # faces across the near plane
-        if depth[:, :8].min() < NEAR_M:
-            self.clipped[:, :5] = (depth[:, _FACE_CORNERS] < NEAR_M).any(axis=-1)
-        # back-face culling: the camera in each box's own frame decides which faces it sees
-        ox, oy = camera.forward_offset_m - x, -y
-        cam_x, cam_y = cr * ox + sr * oy, cr * oy - sr * ox
-        self.visible = visible = np.empty((len(x), 5), bool)
-        np.less(cam_x, -length / 2, out=visible[:, 0])
-        np.greater(cam_x, length / 2, out=visible[:, 1])
-        np.less(cam_y, -width / 2, out=visible[:, 2])
-        np.greater(cam_y, width / 2, out=visible[:, 3])
-        visible[:, 4] = camera.mount_height_m > height
+        if xyz[:, 2, :8].min() < NEAR_M:
+            self.clipped[:, :5] = (xyz[:, 2, _FACE_CORNERS] < NEAR_M).any(axis=-1)
+        # back-face culling: where the camera is in each box's own frame decides which faces it sees
+        along, across = cr * x0 + sr * y, sr * x0 - cr * y
+        self.visible = np.array([along > half_l, along < -half_l, across < -half_w, across > half_w,
+                                 np.full(len(x), camera.mount_height_m > height)]).T
         self.cos_sin = cr, sr
-        self.distance = np.hypot(x - camera.forward_offset_m, y)
+        self.distance = np.hypot(x0, y)
+
+    @staticmethod
+    def _centre(camera: Camera) -> np.ndarray:
+        return np.array([[camera.cx * 16], [camera.cy * 16]])
 
     def far_to_near(self) -> np.ndarray:
         return np.argsort(-self.distance, kind="stable")
@@ -832,19 +823,35 @@ class _Boxes:
         boxes = order[rows]
         pixels = list(self.polygon_pixels[boxes, kinds])
         for i in np.flatnonzero(self.clipped[boxes, kinds]):        # clip the face in 3D, then project
-            corners = _FACE_CORNERS[kinds[i]]
-            polygon = _clip_near(np.stack([a[boxes[i], corners] for a in self._xyz], axis=-1), NEAR_M)
-            pixels[i] = None if polygon is None else _pixels(self.camera, polygon)
+            polygon = _clip_near(self._xyz[boxes[i]][:, _FACE_CORNERS[kinds[i]]].T, NEAR_M)
+            pixels[i] = None if polygon is None else \
+                np.rint(polygon[:, :2] / polygon[:, 2:] + self._centre(self.camera).T).astype(np.int32)
         return [(p, c) for p, c in zip(pixels, rgb[boxes, kinds].tolist()) if p is not None]
 
     def shades(self) -> np.ndarray:
         """(M, 5) Lambert shading of each face by its orientation in the ego's frame."""
         c, s = self.cos_sin
-        lit = np.outer(c, _FACE_NORMALS[:, 0]) - np.outer(s, _FACE_NORMALS[:, 1])      # normal . car x
-        lit *= LIGHT_CAR[0]
-        lit += (np.outer(s, _FACE_NORMALS[:, 0]) + np.outer(c, _FACE_NORMALS[:, 1])) * LIGHT_CAR[1]
-        lit += _FACE_NORMALS[:, 2] * LIGHT_CAR[2]
-        return AMBIENT + DIFFUSE * np.maximum(lit, 0.0)
+        return AMBIENT + DIFFUSE * np.maximum(np.array([c, s, np.ones_like(c)]).T @ _FACE_LIGHT, 0.0)
+
+
+# normal . LIGHT_CAR of the faces of a box turned by (cos, sin) = [cos, sin, 1] @ _FACE_LIGHT
+_FACE_LIGHT = np.stack([_FACE_NORMALS[:, 0] * LIGHT_CAR[0] + _FACE_NORMALS[:, 1] * LIGHT_CAR[1],
+                        _FACE_NORMALS[:, 0] * LIGHT_CAR[1] - _FACE_NORMALS[:, 1] * LIGHT_CAR[0],
+                        _FACE_NORMALS[:, 2] * LIGHT_CAR[2]])
+
+
+@functools.lru_cache(maxsize=16)
+def _box_projection(camera: Camera, height: float) -> np.ndarray:
+    """(9, 48) B: [f x | f down | depth] (camera coordinates, f the focal length in 1/16 px) of a
+    box's 16 points = [x0, cr L/2, cr, -sr W/2, y, sr L/2, sr, cr W/2, 1] @ B."""
+    st, ct = math.sin(math.radians(camera.pitch_deg)), math.cos(math.radians(camera.pitch_deg))
+    z = height * _POINTS[:, 2] - camera.mount_height_m
+    f = camera.focal_px * 16
+    b = np.zeros((9, 48))
+    b[4:8, :16] = f * _POINT_BASIS                                # x (right) = car y
+    b[:4, 16:32], b[8, 16:32] = -st * f * _POINT_BASIS, -ct * f * z   # down
+    b[:4, 32:], b[8, 32:] = ct * _POINT_BASIS, -st * z                # depth
+    return b
 
 
 def _clip_near(polygon: np.ndarray, near: float):
