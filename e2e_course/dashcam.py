@@ -410,8 +410,7 @@ class DashcamRenderer:
         self._deltas = np.ascontiguousarray((surfaces[1:] - surfaces[0]).T)       # (3 channels, 3 layers)
         base = (g * fog)[None] * haze[:, None, None] + (1 - g)[None] * sky_horizon[:, None, None]
         self._base = base.astype(np.float32)                                      # (3, rows, W) planar
-        self._base_grass = np.ascontiguousarray(                                  # (rows, W, 3) interleaved
-            (base + weight[None] * self._grass[:, None, None]).astype(np.float32).transpose(1, 2, 0))
+        self._base_grass = (base + weight[None] * self._grass[:, None, None]).astype(np.float32)
         far, near_x = self.max_distance_m, float(gx[-1].min()) - 1.0
         tan_half = math.tan(math.radians(cam.hfov_deg) / 2)
         self._view_car = np.array([[near_x, -3.0], [near_x, 3.0], [far, far * tan_half + 3], [far, -far * tan_half - 3]])
@@ -604,18 +603,18 @@ class DashcamRenderer:
             weight, base = self._ground_weight, self._base_grass
         else:
             weight = self._ground_weight * layers["shade"]
-            base = cv2.merge(list(self._base + weight[None] * self._grass[:, None, None]))
+            base = self._base + weight[None] * self._grass[:, None, None]
         stacked = np.empty((3, *weight.shape), np.float32)      # shoulder, road, marking weights
         mark = np.multiply(layers["marking"], weight, out=stacked[2])
         rest = weight - mark
         road = np.multiply(layers["road"], rest, out=stacked[1])
         rest -= road
         np.multiply(layers["shoulder"], rest, out=stacked[0])
-        rgb = stacked.reshape(3, -1).T @ self._deltas.T          # (pixels, 3): RGB interleaved
-        rgb += base.reshape(-1, 3)
+        planes = (self._deltas @ stacked.reshape(3, -1)).reshape(base.shape)
+        planes += base
         frame = np.empty(self.frame_shape, np.uint8)
         frame[:self._r0] = self._sky[:self._r0]
-        frame[self._r0:] = cv2.convertScaleAbs(rgb.reshape(base.shape))
+        frame[self._r0:] = cv2.merge([cv2.convertScaleAbs(p) for p in planes])
         return frame
 
     def _ground_labels(self, layers: dict) -> np.ndarray:
