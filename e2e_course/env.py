@@ -21,12 +21,14 @@ The simulator inside is highway-env (:class:`~e2e_course.scenario.CourseHighwayE
 """
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from highway_env.road.lane import CircularLane, SineLane, StraightLane
 
 from .controls import STEERING_MAX, THROTTLE_MAX
 from .presets import DEFAULT_VIEW
@@ -44,6 +46,28 @@ SIM_CONFIG = {"action": {"type": "ContinuousAction", "steering_range": [-STEERIN
               "simulation_frequency": 15, "policy_frequency": 15}
 VIEW_SETTINGS = ("lighting", "shadows")             # read by the view, not the simulator
 LOOP_SETTINGS = ("control_hz", "latency_steps")     # read here, not by the simulator
+
+
+def lane_coordinates(lane, position) -> tuple[float, float]:
+    """``lane.local_coordinates(position)`` in plain floats for highway-env's straight, sine and
+    circular lanes: its formulas, several times faster than its numpy on one point (the status
+    checks every car against the assigned lane at every step); other lanes: its own method."""
+    kind = type(lane)
+    x, y = position.tolist()
+    if kind is StraightLane or kind is SineLane:
+        (sx, sy), (ux, uy), (lx, ly) = lane.start.tolist(), lane.direction.tolist(), lane.direction_lateral.tolist()
+        dx, dy = x - sx, y - sy
+        longitudinal, lateral = dx * ux + dy * uy, dx * lx + dy * ly
+        if kind is SineLane:
+            lateral -= lane.amplitude * math.sin(lane.pulsation * longitudinal + lane.phase)
+        return longitudinal, lateral
+    if kind is CircularLane:
+        cx, cy = lane.center.tolist()
+        dx, dy = x - cx, y - cy
+        start = lane.start_phase
+        phi = start + ((math.atan2(dy, dx) - start + math.pi) % (2 * math.pi) - math.pi)
+        return lane.direction * (phi - start) * lane.radius, lane.direction * (lane.radius - math.hypot(dx, dy))
+    return lane.local_coordinates(position)
 
 
 def pedal_acceleration(throttle: float, speed: float) -> float:
@@ -182,7 +206,7 @@ class CourseEnv(gym.Env):
         """Paper units -> highway-env's normalised [acceleration, steering]."""
         acc = pedal_acceleration(float(command[1]), self.sim.vehicle.speed)
         lo, hi = self.sim.config["action"]["acceleration_range"]
-        return np.array([np.clip(2 * (acc - lo) / (hi - lo) - 1, -1, 1), command[0] / STEERING_MAX], np.float32)
+        return np.array([min(max(2 * (acc - lo) / (hi - lo) - 1, -1.0), 1.0), command[0] / STEERING_MAX], np.float32)
 
     # -- state --------------------------------------------------------------------------------
     def _info(self, **extra) -> dict:
@@ -210,18 +234,21 @@ class CourseEnv(gym.Env):
 
     def reference_lane(self):
         """(index, lane, longitudinal) of the assigned lane at the ego's position."""
+        return self._reference()[:3]
+
+    def _reference(self):
+        """(index, lane, longitudinal, lateral): the assigned lane and the ego's coordinates on it."""
         v = self.sim.vehicle
         a, b, _ = v.lane_index
         lanes = self.sim.road.network.graph[a][b]
         lane_id = min(self.lane_id, len(lanes) - 1)
         lane = lanes[lane_id]
-        return (a, b, lane_id), lane, lane.local_coordinates(v.position)[0]
+        return ((a, b, lane_id), lane, *lane.local_coordinates(v.position))
 
     def status(self) -> dict:
         """The driving status as a dict (the fields of :class:`~e2e_course.backends.base.DrivingStatus`)."""
         v = self.sim.vehicle
-        index, lane, s = self.reference_lane()
-        _, lateral = lane.local_coordinates(v.position)
+        index, lane, s, lateral = self._reference()
         heading_error = (v.heading - lane.heading_at(s) + np.pi) % (2 * np.pi) - np.pi
         width = lane.width_at(s)
         front = self._front_vehicle(index, lane, s)
@@ -276,7 +303,7 @@ class CourseEnv(gym.Env):
                 continue
             a, b = net.segments[net.segment_of(o.lane_index)]
             ref = net.graph[a][b][index[2]]
-            os_, olat = ref.local_coordinates(o.position)
+            os_, olat = lane_coordinates(ref, o.position)
             if abs(olat) > (ref.width_at(os_) + o.WIDTH) / 2 - 0.3:     # not (partly) in our lane
                 continue
             gap = net.station((a, b, index[2]), os_) - ego_s - (v.LENGTH + o.LENGTH) / 2

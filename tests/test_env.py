@@ -9,7 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import e2e_course  # noqa: F401  (registers the env)
-from e2e_course.env import ENV_ID, CourseEnv, pedal_acceleration
+from e2e_course.env import ENV_ID, CourseEnv, lane_coordinates, pedal_acceleration
 from e2e_course.scenario import ScenarioError
 
 
@@ -98,3 +98,14 @@ def test_lag_delays_control_by_one_step_and_holds_it():
 
 def test_pedal_holds_a_steady_speed():
     assert abs(pedal_acceleration(23.0, 24.8)) < 0.05
+
+
+def test_lane_coordinates_match_highway_env_on_every_lane_kind():
+    from highway_env.road.lane import CircularLane, SineLane, StraightLane
+    lanes = [StraightLane([0, 0], [100, 30], width=4), SineLane([10, 5], [300, 5], 3.0, 0.05, 0.3),
+             CircularLane([50, -300], 300, -1.2, 0.4, clockwise=True),
+             CircularLane([50, -300], 312, 1.2, -0.4, clockwise=False)]
+    points = np.random.default_rng(0).uniform(-500, 500, (200, 2))
+    for lane in lanes:
+        for p in points:
+            assert np.allclose(lane_coordinates(lane, p), lane.local_coordinates(p), rtol=0, atol=1e-9)
