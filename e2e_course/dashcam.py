@@ -413,7 +413,7 @@ class DashcamRenderer:
         self._base_grass = (base + weight[None] * self._grass[:, None, None]).astype(np.float32)
         far, near_x = self.max_distance_m, float(gx[-1].min()) - 1.0
         tan_half = math.tan(math.radians(cam.hfov_deg) / 2)
-        self._view_car = np.array([[near_x, -3.0], [near_x, 3.0], [far, far * tan_half + 3], [far, -far * tan_half - 3]])
+        self._view_car = [(near_x, -3.0), (near_x, 3.0), (far, far * tan_half + 3), (far, -far * tan_half - 3)]
 
     def _headlights(self, gx, gy) -> np.ndarray:
         """Ground light relative to the ambient: 1, plus the ego's headlight pool at night."""
@@ -554,7 +554,7 @@ class DashcamRenderer:
         cov = _trunc(distance + half_q, stripe)
         cov -= _relu(_trunc(distance - half_q, stripe))
         cov *= inv_q
-        index = _relu(_trunc(k1, float(group.n + 2))).astype(np.uint8)
+        index = cv2.add(k1, 0.0, dtype=cv2.CV_8U)              # saturated: the LUTs give none past the road
         code = cv2.LUT(index, group.code_lut)                   # -1 none, 0 striped, 1 solid (+1 if no dashes)
         if group.has_dashes:
             if group.uniform_scale:                             # t_whole is whole periods: the phase is t's
@@ -632,9 +632,9 @@ class DashcamRenderer:
         """(group, (top, bottom) image rows it may cover) for the lane groups the camera sees."""
         ex, ey, heading = pose
         c, s = math.cos(heading), math.sin(heading)
-        view = self._view_car @ np.array([[c, s], [-s, c]]) + (ex, ey)
-        lo_x, lo_y = view.min(axis=0).tolist()
-        hi_x, hi_y = view.max(axis=0).tolist()
+        xs = [ex + x * c - y * s for x, y in self._view_car]        # the view's corners in the world
+        ys = [ey + x * s + y * c for x, y in self._view_car]
+        lo_x, lo_y, hi_x, hi_y = min(xs), min(ys), max(xs), max(ys)
         cache = self._network_cache(network)
         if hasattr(network, "segments") and hasattr(network, "candidate_segments"):
             edges = [network.segments[k] for k in network.candidate_segments((lo_x + hi_x) / 2,
