@@ -141,6 +141,7 @@ class CourseEnv(gym.Env):
         self.observation_space = spaces.Box(0, 255, self.view.frame_shape, np.uint8)
         self.scale = np.array([STEERING_MAX, THROTTLE_MAX] if action_units == "paper" else [1.0, 1.0], np.float32)
         self.action_space = spaces.Box(-self.scale, self.scale)
+        self._to_paper = np.array([STEERING_MAX, THROTTLE_MAX], np.float32) / self.scale      # action -> paper units
         self.lane_id, self.start_lane, self.distance, self.steps = 0, self.scenario.get("initial_lane_id"), 0.0, 0
         self.applied = np.zeros(2, np.float32)
         self._commands: list = []
@@ -188,8 +189,8 @@ class CourseEnv(gym.Env):
             raise ValueError(f"action must be [steering, throttle], got shape {np.shape(action)}")
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite [steering, throttle], got {a.tolist()}")
-        a = np.clip(a, self.action_space.low, self.action_space.high)
-        return a * (np.array([STEERING_MAX, THROTTLE_MAX], np.float32) / self.scale)     # paper units
+        a = np.minimum(np.maximum(a, self.action_space.low), self.action_space.high)   # np.clip, a third the cost
+        return a * self._to_paper
 
     def _lagged(self, command: np.ndarray) -> np.ndarray:
         """The command that reaches the car this step: taken every ``control_period`` steps and
