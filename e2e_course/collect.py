@@ -90,7 +90,8 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
     ``out``) and cycle through the start lanes, so no lane dominates. ``side_cameras=d`` also
     records the same instants from cameras ``d`` m left and right (dashcam view), labelled by
-    :func:`side_camera_label`; they count towards ``frames``. ``workers=N`` runs N simulator
+    :func:`side_camera_label`; they count towards ``frames`` (default: the preset's
+    ``side_cameras_m`` in the dashcam view; 0 turns them off). ``workers=N`` runs N simulator
     processes (:func:`collect_parallel`). ``frame_encoding="png"`` stores each frame as a PNG
     (lossless, several times smaller; see ``bench/storage.py``).
     """
@@ -98,6 +99,9 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     frames = int(frames if frames is not None else p.collect_frames)
     if frames <= 0:
         raise DatasetError(f"--frames must be a positive number of frames, got {frames}")
+    if side_cameras is None and view == "dashcam" and backend is None:
+        side_cameras = p.side_cameras_m
+    side_cameras = side_cameras or None
     if workers > 1 or is_parts_dataset(out):
         return collect_parallel(out, frames, max(workers, 1), seed, mix, p, label_mode, view, scenario,
                                 episode_seconds, progress, side_cameras, frame_encoding)

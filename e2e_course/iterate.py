@@ -120,7 +120,7 @@ def dagger_round(root: Path, r: int, previous: dict, base_data, preset, seed, vi
     for kind, ckpt in previous.items():
         beta = beta_schedule(r)
         log(f"      dagger round {r}: {kind} drives (beta {beta:g}), the expert labels")
-        dagger_rollouts(root / f"round-{r}" / f"{kind}-data", ckpt, preset.collect_frames // 2, beta,
+        dagger_rollouts(root / f"round-{r}" / f"{kind}-data", ckpt, preset.collect_steps // 2, beta,
                         DAGGER_SEED_BASE + 1000 * (r - 1), preset, view, progress)
         data = [base_data] + [root / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
         out[kind] = _train(data, kind, root / f"round-{r}" / kind, preset, seed, progress, log)

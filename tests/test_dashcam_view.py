@@ -57,3 +57,19 @@ def test_side_cameras_need_the_dashcam_and_views_do_not_mix_in_a_dataset(tmp_pat
     collect(tmp_path / "ds", frames=10, preset="quick", progress=False)
     with pytest.raises(DatasetError, match="recorded with view 'dashcam', this recording uses 'heading'"):
         collect(tmp_path / "ds", frames=20, preset="quick", progress=False, view="heading")
+
+
+def test_the_presets_side_cameras_are_the_default_and_0_or_a_top_down_view_turns_them_off(tmp_path):
+    from dataclasses import replace
+
+    from e2e_course.presets import PRESETS
+    with_sides = replace(PRESETS["quick"], side_cameras_m=1.0, episode_seconds=2)
+    assert with_sides.cameras == 3 and with_sides.collect_steps == with_sides.collect_frames // 3
+    assert PRESETS["laptop"].side_cameras_m == 1.0 and PRESETS["laptop"].collect_steps == 12_000
+    assert PRESETS["quick"].cameras == 1 and PRESETS["quick"].collect_steps == PRESETS["quick"].collect_frames
+    counts = {}
+    for name, kw in {"default": {}, "off": {"side_cameras": 0}, "heading": {"view": "heading"}}.items():
+        collect(tmp_path / name, frames=30, preset=with_sides, progress=False, **kw)
+        m = open_dataset(tmp_path / name).manifest
+        counts[name] = (m["counts"]["per_strategy"].get("side_camera", 0), m["settings"]["side_cameras_m"])
+    assert counts == {"default": (20, 1.0), "off": (0, None), "heading": (0, None)}
