@@ -3,7 +3,8 @@ recipe on top-down (heading) frames, one preset, one run.
 
     nice python bench/views.py [--preset laptop] [--out runs/bench-views] [--views dashcam,heading]
 
-For each view: the scripted expert records the preset's frames, PilotNet trains on them
+For each view: the scripted expert records the preset's expert steps with the centre camera only
+(side cameras exist only for the dashcam, so both views get the same driving), PilotNet trains on them
 (the preset's epochs, early stopping), then drives the preset's held-out episodes (seeds from
 10,000, traffic, curved course, gain 1.5, cap 60 %). Each stage resumes from ``--out``. The table
 shows, per view, the collection rate, the best validation loss, time to failure, autonomy with
@@ -29,7 +30,8 @@ def run_view(view: str, preset, out: Path) -> dict:
     if done.is_file():
         return json.loads(done.read_text())
     t0 = time.perf_counter()
-    c = collect(out / view / "data", preset=preset, view=view, progress=False)
+    c = collect(out / view / "data", frames=preset.collect_steps, preset=preset, view=view, side_cameras=0,
+                progress=False)
     collect_s = time.perf_counter() - t0
     run = out / view / "pilotnet"
     r = train(out / view / "data", "pilotnet", run, preset=preset, resume=(run / "last.pt").exists(), progress=False,
