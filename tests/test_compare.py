@@ -33,3 +33,19 @@ def test_compare_refuses_other_levels_or_seeds(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["evaluate", "--driver", "expert", "--suite", "cruise,rain", "--json", str(tmp_path / "x.json")]) == 2
     assert "unknown level 'rain'; levels: cruise, traffic" in capsys.readouterr().err
+
+
+def test_compare_reads_a_run_folders_one_driver_results(tmp_path, capsys):
+    from e2e_course.benchmark import CONSTANT, EXPERT, run_suite
+    from e2e_course.presets import get_preset
+    p = get_preset("quick", eval_episodes=3, eval_seconds=3)
+    run_suite({"expert": EXPERT, "constant": CONSTANT}, "cruise", p, tmp_path, progress=False, log=None)
+    expert, constant = tmp_path / "eval" / "cruise" / "expert.json", tmp_path / "eval" / "cruise" / "constant.json"
+    capsys.readouterr()
+    assert main(["compare", str(constant), str(expert)]) == 0
+    out = capsys.readouterr().out
+    assert "expert vs constant on 3 seeds, level cruise" in out
+    assert "autonomy over the level, expert: 100.0 %" in out and "autonomy over the level, constant: 0.0 %" in out
+    (tmp_path / "empty.json").write_text(json.dumps({"levels": {"cruise": {"drivers": {}}}}))
+    assert main(["compare", str(tmp_path / "empty.json"), str(expert)]) == 2
+    assert "holds no driver's result" in capsys.readouterr().err

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 
 def add_arguments(p) -> None:
-    p.add_argument("a", metavar="A.json", help="an `e2e-course evaluate --json` file (the reference)")
+    p.add_argument("a", metavar="A.json", help="an `e2e-course evaluate --json` file, or one driver's result in a "
+                                             "run folder (runs/PRESET/eval/LEVEL/DRIVER.json); the reference")
     p.add_argument("b", metavar="B.json", help="another, on the same seeds and levels")
     p.add_argument("--driver-a", default=None, help="the driver in A to compare (when A holds several)")
     p.add_argument("--driver-b", default=None, help="the driver in B to compare (when B holds several)")
@@ -12,7 +13,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..stats import StatsError, compare_runs
-    a, b = _load(args.a), _load(args.b)
+    a, b = _as_suite(_load(args.a), args.a), _as_suite(_load(args.b), args.b)
     levels_a, levels_b = _levels(a), _levels(b)
     if set(levels_a) != set(levels_b):
         raise StatsError(f"{args.a} and {args.b} hold different levels ({', '.join(levels_a)} / "
@@ -38,6 +39,14 @@ def _load(path) -> dict:
         raise StatsError(f"{path}: not an evaluation JSON file ({exc})") from None
 
 
+def _as_suite(result: dict, path) -> dict:
+    """A run folder's one-driver result (``eval/LEVEL/DRIVER.json``) as a file of one level and driver."""
+    from pathlib import Path
+    if "per_episode" in result and "drivers" not in result:
+        return {"levels": {result.get("level", "scenario"): {"drivers": {Path(path).stem: result}}}}
+    return result
+
+
 def _levels(result: dict) -> dict:
     """level -> that level's {"drivers": ...}, for a suite file or a one-scenario file."""
     if "levels" in result:
@@ -49,6 +58,8 @@ def _driver(level_result: dict, name, path) -> tuple[dict, str]:
     from ..stats import StatsError
     drivers = level_result.get("drivers", {})
     if name is None:
+        if not drivers:
+            raise StatsError(f"{path}: holds no driver's result (expected an `e2e-course evaluate --json` file)")
         if len(drivers) != 1:
             raise StatsError(f"{path} holds drivers {', '.join(drivers)}; pick one with --driver-a/--driver-b")
         name = next(iter(drivers))
