@@ -1,15 +1,16 @@
 """Do NVIDIA's side cameras help? PilotNet trained on the same expert driving seen by the centre
 camera only and by the centre and side cameras, driven on the same benchmark seeds, compared paired.
 
-    nice python bench/side_cameras.py [--preset laptop] [--offset M] [--levels cruise,traffic,curves]
+    nice python bench/side_cameras.py [--preset laptop] [--offset 1.0] [--levels cruise,traffic,curves]
 
 Both record the preset's expert steps (``collect_steps``: 12,000 on laptop, the same seeds and
-episodes). ``with``: each step also seen from cameras ``--offset`` m left and right (a third of
-the frames are centre frames, two thirds side frames labelled to steer back in 2 s); with the
-preset's own offset this is the run folder's ``data``, as the pipeline records it. ``without``:
-the centre camera only. Both train with the preset's settings (the same number of training
-frames, drawn from each side's data) and drive the same levels' held-out seeds; the table gives
-autonomy and time to failure with 95 % intervals and the paired verdict. Runs are kept under
+episodes). ``without``: the centre camera only; for a preset without side cameras (all of them)
+that is the run folder's ``data`` and ``pilotnet``, as the pipeline made them. ``with``: each
+step also seen from cameras ``--offset`` m left and right (a third of the frames are centre
+frames, two thirds side frames labelled to steer back in 2 s). Both train with the preset's
+settings (the same number of training frames, drawn from each side's data) and drive the same
+levels' held-out seeds; the table gives autonomy and time to failure with 95 % intervals, the
+paired verdict per level and pooled over the levels. Runs are kept under
 ``runs/<preset>/side-cameras``.
 """
 from __future__ import annotations
@@ -34,14 +35,15 @@ def main() -> None:
     run, quiet = run_folder(p), (lambda m: None)
     root = run / "side-cameras"
     offset = a.offset or p.side_cameras_m or 1.0
-    if offset == p.side_cameras_m:          # the pipeline's own data and model
-        with_data, with_run = ensure_data(p), run / "pilotnet"
-    else:
-        with_data, with_run = root / "with-data", root / "with"
-        collect(with_data, frames=p.collect_steps * 3, seed=0, preset=p, side_cameras=offset, progress=False)
-    collect(root / "centre-data", frames=p.collect_steps, seed=0, preset=p, side_cameras=0, progress=False)
-    models = {"without": train_one(root / "centre-data", "pilotnet", root / "without", p, 0, None, False, False, quiet),
-              "with": train_one(with_data, "pilotnet", with_run, p, 0, None, False, False, quiet)}
+    data = {"without": root / "centre-data", "with": root / "with-data"}
+    runs = {"without": root / "without", "with": root / "with"}
+    own = "with" if p.side_cameras_m == offset else "without" if not p.side_cameras_m else None
+    if own:                                  # the pipeline's own data and model are one side
+        data[own], runs[own] = ensure_data(p), run / "pilotnet"
+    for side, cameras in (("without", 0), ("with", offset)):
+        collect(data[side], frames=p.collect_steps * (3 if cameras else 1), seed=0, preset=p,
+                side_cameras=cameras, progress=False)
+    models = {k: train_one(data[k], "pilotnet", runs[k], p, 0, None, False, False, quiet) for k in data}
     suite = run_suite({k: model_spec(m["checkpoint"]) for k, m in models.items()}, a.levels, p, root,
                       workers=a.workers, progress=False, log=quiet)
     labels = {"without": "PilotNet, centre camera", "with": f"PilotNet, side cameras at {offset:g} m"}
@@ -50,6 +52,16 @@ def main() -> None:
           "(validation frames differ: each model's own data)")
     print(suite_table(suite, labels))
     print("\n".join(comparison_lines(suite, "without", "with", labels)))
+    print(pooled_line(suite, labels))
+
+
+def pooled_line(suite: dict, labels: dict) -> str:
+    """Autonomy per episode, paired over every (level, seed) of the suite."""
+    from e2e_course.stats import paired_difference
+    a, b = ([e["autonomy_percent"] for res in suite["levels"].values() for e in res["drivers"][k]["per_episode"]]
+            for k in ("without", "with"))
+    d = paired_difference(a, b, name_a=labels["without"], name_b=labels["with"], unit="%")
+    return f"- pooled over {len(suite['levels'])} levels ({len(a)} episodes): autonomy per episode: {d.verdict} (difference {d.difference})"
 
 
 if __name__ == "__main__":

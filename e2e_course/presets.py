@@ -42,7 +42,8 @@ class Preset:
     eval_seconds: float        # simulated seconds per evaluation episode
     vehicles_count: int        # traffic around the ego
     side_cameras_m: float | None = None   # NVIDIA's side cameras this far left and right (frames count
-                                          # towards collect_frames); None: the centre camera only
+                                          # towards collect_frames); None, every preset: the centre camera
+                                          # only, as the paper had (bench/side_cameras.py measured no gain)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -62,10 +63,9 @@ PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=600, episode_seconds=20, train_frames=500, val_frames=100,
                     epochs=2, batch_size=64, patience=2, eval_episodes=6, eval_seconds=10,
                     vehicles_count=12),
-    # laptop: 12,000 steps of the expert, each seen by the centre and two side cameras (bench/side_cameras.py)
-    "laptop": Preset("laptop", collect_frames=36_000, episode_seconds=60, train_frames=10_000,
+    "laptop": Preset("laptop", collect_frames=12_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
-                     eval_seconds=90, vehicles_count=20, side_cameras_m=1.0),
+                     eval_seconds=90, vehicles_count=20),
     "paper": Preset("paper", collect_frames=85_000, episode_seconds=120, train_frames=70_000,
                     val_frames=15_000, epochs=20, batch_size=128, patience=4, eval_episodes=10,
                     eval_seconds=300, vehicles_count=20),

@@ -65,7 +65,7 @@ def test_the_presets_side_cameras_are_the_default_and_0_or_a_top_down_view_turns
     from e2e_course.presets import PRESETS
     with_sides = replace(PRESETS["quick"], side_cameras_m=1.0, episode_seconds=2)
     assert with_sides.cameras == 3 and with_sides.collect_steps == with_sides.collect_frames // 3
-    assert PRESETS["laptop"].side_cameras_m == 1.0 and PRESETS["laptop"].collect_steps == 12_000
+    assert all(p.side_cameras_m is None for p in PRESETS.values())       # the paper's centre camera
     assert PRESETS["quick"].cameras == 1 and PRESETS["quick"].collect_steps == PRESETS["quick"].collect_frames
     counts = {}
     for name, kw in {"default": {}, "off": {"side_cameras": 0}, "heading": {"view": "heading"}}.items():

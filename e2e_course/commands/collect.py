@@ -18,8 +18,8 @@ def add_arguments(p) -> None:
                    help="raw arrays (default, memory-mapped) or one PNG per frame (lossless, several times smaller)")
     p.add_argument("--side-cameras", type=float, default=None, metavar="OFFSET_M",
                    help="also record from cameras OFFSET_M metres left and right (dashcam view), labelled "
-                        "to steer back to the centre in 2 s, tagged side_camera (default: the preset's, "
-                        "1 m for laptop, none for quick and paper; 0 turns them off)")
+                        "to steer back to the centre in 2 s, tagged side_camera (default: the preset's "
+                        "side_cameras_m, none in every preset; 0 turns them off)")
     add_view(p)
     add_preset(p)
     add_scenario(p)
