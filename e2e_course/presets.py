@@ -43,7 +43,7 @@ class Preset:
     vehicles_count: int        # traffic around the ego
     side_cameras_m: float | None = None   # NVIDIA's side cameras this far left and right (frames count
                                           # towards collect_frames); None, every preset: the centre camera
-                                          # only, as the paper had (bench/side_cameras.py measured no gain)
+                                          # only, as the paper had (bench/side_cameras.py: no gain overall)
 
     def to_dict(self) -> dict:
         return asdict(self)
