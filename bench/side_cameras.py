@@ -21,7 +21,7 @@ import argparse
 def main() -> None:
     from e2e_course.benchmark import model_spec, run_suite
     from e2e_course.collect import collect
-    from e2e_course.notebook import ensure_data, run_folder
+    from e2e_course.notebook import run_folder
     from e2e_course.pipeline import train_one
     from e2e_course.presets import get_preset
     from e2e_course.report import comparison_lines, suite_table
@@ -39,7 +39,7 @@ def main() -> None:
     runs = {"without": root / "without", "with": root / "with"}
     own = "with" if p.side_cameras_m == offset else "without" if not p.side_cameras_m else None
     if own:                                  # the pipeline's own data and model are one side
-        data[own], runs[own] = ensure_data(p), run / "pilotnet"
+        data[own], runs[own] = run / "data", run / "pilotnet"
     for side, cameras in (("without", 0), ("with", offset)):
         collect(data[side], frames=p.collect_steps * (3 if cameras else 1), seed=0, preset=p,
                 side_cameras=cameras, progress=False)
