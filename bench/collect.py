@@ -11,7 +11,9 @@ On the course scenario, same config for all four:
 3. expert: the closed loop, ``run_episode`` with the scripted expert, nothing written (its
    braking strategy adds cars ahead, so traffic differs a little from the constant action);
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
-   fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed.
+   fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed;
+5. (dashcam view) recorded, with the frames drawn in a render process while the simulator steps
+   on (``collect``'s default where a second core is free); its CPU column counts both processes.
 
 Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
 reversed every other round) so that a busy machine affects each alike; the table shows medians
@@ -23,6 +25,7 @@ processes (same run, alternating), and projects the paper preset's 85,000 frames
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import tempfile
@@ -41,15 +44,33 @@ PAPER_FRAMES = 85_000
 CONSTANT = Controls(0.0, 20.0)
 
 
+def cpu_seconds(pids=()) -> float:
+    """CPU seconds of this process plus those of ``pids`` (render processes; read from /proc)."""
+    total = time.process_time()
+    for pid in pids:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def render_pids(backend) -> list[int]:
+    view = backend.task.view
+    return [view.process.process.pid] if hasattr(view, "process") else []
+
+
 class Clock:
-    """Wall and CPU seconds (CPU time of this process: less sensitive to other jobs on the machine)."""
+    """Wall and CPU seconds (CPU time of this process, and of ``pids``: less sensitive to other
+    jobs on the machine)."""
+
+    def __init__(self, pids=()):
+        self.pids = pids
 
     def __enter__(self):
-        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        self.wall, self.cpu = time.perf_counter(), cpu_seconds(self.pids)
         return self
 
     def __exit__(self, *exc):
-        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
+        self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
 
 
 def bare(backend: HighwayBackend, steps: int, seed: int, render: bool | None = None) -> tuple[float, float]:
@@ -83,11 +104,14 @@ class EpisodeClock(Observer):
     """Wall and CPU seconds from the episode's first step to its end (the reset left out, as in
     ``bare``); ``extra`` adds work done after the episode (the recorder's final write)."""
 
+    def __init__(self, pids=()):
+        self.pids = pids
+
     def episode_start(self, summary, obs):
-        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        self.wall, self.cpu = time.perf_counter(), cpu_seconds(self.pids)
 
     def episode_end(self, summary):
-        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
+        self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
 
 
 def expert_loop(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
@@ -103,9 +127,10 @@ def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, flo
     out = Path(tempfile.mkdtemp(prefix="e2e-bench-collect-"))
     try:
         rec = DatasetRecorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
-        c = EpisodeClock()       # after the recorder, so its episode-end compaction is timed too
+        pids = render_pids(backend)
+        c = EpisodeClock(pids)   # after the recorder, so its episode-end compaction is timed too
         run_episode(backend, ExpertDriver(seed=seed), [rec, c], seed=seed, max_steps=steps, on_failure="ignore")
-        with Clock() as tail:
+        with Clock(pids) as tail:
             rec.close()
         c.wall, c.cpu = c.wall + tail.wall, c.cpu + tail.cpu
         n = rec.frames_recorded
@@ -132,8 +157,11 @@ def main(argv=None) -> None:
     scenario = {"vehicles_count": args.vehicles, "start_station": 150.0, "initial_lane_id": 1}
     backend = HighwayBackend(scenario=scenario, view=args.view)
     modes = {"bare": bare, "backend": with_camera, "expert": expert_loop, "recorded": recorded}
+    backends = dict.fromkeys(modes, backend)
     if args.view == "dashcam":
-        modes["rendered"] = bare_rendered
+        modes["rendered"], backends["rendered"] = bare_rendered, backend
+        modes["pipelined"] = recorded
+        backends["pipelined"] = HighwayBackend(scenario=scenario, view=args.view, render="process")
     wall = {k: [] for k in modes}
     cpu = {k: [] for k in modes}
     sizes = []
@@ -142,13 +170,14 @@ def main(argv=None) -> None:
     for r in range(args.rounds):
         order = list(modes) if r % 2 == 0 else list(modes)[::-1]
         for k in order:
-            result = modes[k](backend, args.steps, args.seed)
+            result = modes[k](backends[k], args.steps, args.seed)
             wall[k].append(result[0])
             cpu[k].append(result[1])
             if k == "recorded":
                 sizes.append(result[3] / result[2])
         print(f"  round {r + 1}: " + ", ".join(f"{k} {wall[k][-1]:.1f}/s" for k in modes), flush=True)
-    backend.close()
+    for b in set(backends.values()):
+        b.close()
 
     w = {k: statistics.median(v) for k, v in wall.items()}
     c = {k: statistics.median(v) for k, v in cpu.items()}
@@ -163,13 +192,15 @@ def main(argv=None) -> None:
             ("loop: + expert (run_episode, nothing written)", "expert"),
             ("recorded: + DatasetRecorder to disk", "recorded")]
     if "rendered" in modes:
+        rows.insert(4, ("recorded, frames drawn in a render process", "pipelined"))
         rows.append(("bare highway-env: step + its top-down render", "rendered"))
     for label, k in rows:
         print(f"| {label:46s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")
-    ratio = w["recorded"] / w["bare"]
     print()
-    print(f"recorded / bare (wall) = {ratio:.2f}, (CPU) = {c['recorded'] / c['bare']:.2f}; "
-          f"target >= 0.9: {'met' if ratio >= 0.9 else 'NOT met'}")
+    for k in ("recorded", "pipelined") if "pipelined" in modes else ("recorded",):
+        ratio = w[k] / w["bare"]
+        print(f"{k} / bare (wall) = {ratio:.2f}, (CPU) = {c[k] / c['bare']:.2f}; "
+              f"target >= 0.9: {'met' if ratio >= 0.9 else 'NOT met'}")
     if "rendered" in modes:
         print(f"recorded dashcam / bare highway-env with its own render (the cheapest way it makes any frame): "
               f"wall {w['recorded'] / w['rendered']:.2f}, CPU {c['recorded'] / c['rendered']:.2f}")
@@ -183,7 +214,6 @@ def main(argv=None) -> None:
 
 def compare_workers(args) -> None:
     """collect() of the same frames with 1 and with N processes, alternating, medians of 2 rounds."""
-    import os
 
     from e2e_course.collect import collect
     rates = {1: [], args.workers: []}

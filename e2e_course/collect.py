@@ -14,7 +14,7 @@ from .dataset import MANIFEST, DatasetError
 from .drivers.expert import WHEELBASE, ExpertDriver, parse_mix
 from .env import STEERING_RANGE
 from .loop import Observer, run_episode
-from .presets import DEFAULT_VIEW, get_preset
+from .presets import CONDITIONS, DEFAULT_VIEW, get_preset
 from .recorder import DatasetRecorder
 
 
@@ -32,6 +32,16 @@ class ProgressBar(Observer):
 
     def close(self) -> None:
         self.bar.close()
+
+
+RENDER_PROCESS_MIN_FRAMES = 1000   # below this a render process's start (about 1 s) is not worth it
+
+
+def render_processes_gain(simulators: int) -> bool:
+    """Whether each of ``simulators`` recording processes can have a render process of its own
+    on a free core (POSIX only)."""
+    import os
+    return os.name == "posix" and (os.cpu_count() or 1) >= 2 * simulators
 
 
 RETURN_SECONDS = 2.0       # NVIDIA: side-camera labels steer back to the centre in 2 s
@@ -84,7 +94,8 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
             label_mode: str = "corrective", view: str = DEFAULT_VIEW, scenario: dict | None = None,
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
             side_cameras: float | None = None, workers: int = 1, seed_stride: int = 1,
-            frame_encoding: str | None = None, backend=None) -> CollectResult:
+            frame_encoding: str | None = None, backend=None, conditions=None,
+            render_process: bool | None = None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
     Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
@@ -93,7 +104,11 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     :func:`side_camera_label`; they count towards ``frames`` (default: the preset's
     ``side_cameras_m`` in the dashcam view; 0 turns them off). ``workers=N`` runs N simulator
     processes (:func:`collect_parallel`). ``frame_encoding="png"`` stores each frame as a PNG
-    (lossless, several times smaller; see ``bench/storage.py``).
+    (lossless, several times smaller; see ``bench/storage.py``). ``conditions``: names of
+    :data:`~e2e_course.presets.CONDITIONS` cycled per episode (default: the preset's
+    ``collect_conditions``); ``scenario`` settings override theirs. ``render_process``: draw the
+    dashcam frames in a second process while the simulator steps on (same frames; default: for
+    recordings of ``RENDER_PROCESS_MIN_FRAMES`` or more where a second core is free).
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
@@ -102,18 +117,23 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     if side_cameras is None and view == "dashcam" and backend is None:
         side_cameras = p.side_cameras_m
     side_cameras = side_cameras or None
+    conditions = check_conditions(p.collect_conditions if conditions is None else conditions)
     if workers > 1 or is_parts_dataset(out):
         return collect_parallel(out, frames, max(workers, 1), seed, mix, p, label_mode, view, scenario,
-                                episode_seconds, progress, side_cameras, frame_encoding)
+                                episode_seconds, progress, side_cameras, frame_encoding, conditions)
     mix = parse_mix(mix)
+    if render_process is None:
+        render_process = view == "dashcam" and frames >= RENDER_PROCESS_MIN_FRAMES and render_processes_gain(1)
+    worlds = ConditionBackends({"vehicles_count": p.vehicles_count}, scenario or {}, conditions, view,
+                               side_cameras, backend, "process" if render_process else True)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
-    shifts = (-float(side_cameras), float(side_cameras)) if side_cameras else ()
-    backend = backend or make_backend("highway", scenario=scenario, view=view, side_cameras=shifts)
+    backend = worlds.backend(0)
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
                                extra={"label_mode": label_mode, "view": view, "scenario": scenario,
-                                      "mix": mix, "driver": "expert", "side_cameras_m": side_cameras},
-                               frame_encoding=frame_encoding)
-    observers = [recorder, SideCameraRecorder(recorder)] if shifts else [recorder]
+                                      "conditions": worlds.configs, "mix": mix, "driver": "expert",
+                                      "side_cameras_m": side_cameras},
+                               frame_encoding=frame_encoding, background=True)
+    observers = [recorder, SideCameraRecorder(recorder)] if side_cameras else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]
     next_seed = max(seed, max(seeds) + seed_stride) if seeds else seed
@@ -126,6 +146,8 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     episode = recorder.next_episode
     try:
         while recorder.frames_recorded < frames:
+            backend = worlds.backend(episode)
+            recorder.episode_tags = worlds.tags(episode)
             if hasattr(backend, "start_lane"):
                 backend.start_lane = episode % lanes
             run_episode(backend, driver, [*observers, bar], seed=next_seed, episode=episode,
@@ -136,9 +158,53 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     finally:
         recorder.close()
         bar.close()
+        worlds.close()
     m = recorder.manifest
     return CollectResult(str(out), m["counts"]["frames"], m["counts"]["frames"] - before, len(m["episodes"]),
                          m["collisions"], m["unintended_lane_departures"], dict(m["counts"]["per_strategy"]))
+
+
+def check_conditions(names) -> tuple:
+    """Condition names (a list or ``"course,dense traffic"``) checked against :data:`CONDITIONS`."""
+    names = tuple(n.strip() for n in names.split(",")) if isinstance(names, str) else tuple(names)
+    unknown = [n for n in names if n not in CONDITIONS]
+    if unknown or not names:
+        raise DatasetError(f"--conditions: unknown condition {unknown[0] if unknown else names!r}; "
+                           f"expected names from: {', '.join(CONDITIONS)}")
+    return names
+
+
+class ConditionBackends:
+    """One simulator per collection condition; episode ``k`` drives in condition ``k mod n``.
+    A condition's settings override the preset's (``base``); the user's ``scenario`` overrides
+    both. A given ``backend`` is the only world, used as it is."""
+
+    def __init__(self, base: dict, scenario: dict, conditions: tuple, view: str, side_cameras, backend=None,
+                 render=True):
+        self.names, self.render = conditions, render
+        self.configs = {} if backend is not None else {n: {**base, **CONDITIONS[n], **scenario} for n in conditions}
+        self.shifts = (-float(side_cameras), float(side_cameras)) if side_cameras else ()
+        self.view, self.given, self.made = view, backend, {}
+
+    def name(self, episode: int) -> str:
+        return self.names[episode % len(self.names)]
+
+    def tags(self, episode: int) -> dict:
+        """What the manifest notes about episode ``episode``: its condition."""
+        return {} if self.given is not None else {"condition": self.name(episode)}
+
+    def backend(self, episode: int):
+        if self.given is not None:
+            return self.given
+        name = self.name(episode)
+        if name not in self.made:
+            self.made[name] = make_backend("highway", scenario=self.configs[name], view=self.view,
+                                           side_cameras=self.shifts, render=self.render)
+        return self.made[name]
+
+    def close(self) -> None:
+        for b in self.made.values():
+            b.close()
 
 
 # -- several simulator processes ---------------------------------------------------------------------
@@ -149,7 +215,8 @@ def is_parts_dataset(out) -> bool:
 
 
 def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, label_mode: str, view: str, scenario,
-                     episode_seconds, progress: bool, side_cameras, frame_encoding=None) -> CollectResult:
+                     episode_seconds, progress: bool, side_cameras, frame_encoding=None,
+                     conditions=None) -> CollectResult:
     """N simulator processes record one dataset: worker ``k`` writes ``out/workers/wk`` (its own shards
     and manifest, so an interrupted worker loses at most its last second) on seeds ``seed + k``,
     ``seed + k + N``, ...; ``out/manifest.json`` lists the workers' folders, and every reader
@@ -161,7 +228,8 @@ def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, lab
     shares = [frames // workers + (1 if k < frames % workers else 0) for k in range(workers)]
     kw = dict(mix=mix, preset=preset, label_mode=label_mode, view=view, scenario=scenario,
               episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers,
-              frame_encoding=frame_encoding)
+              frame_encoding=frame_encoding, conditions=conditions,
+              render_process=None if render_processes_gain(workers) else False)
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         jobs = [pool.submit(collect, root / part, shares[k], seed + k, **kw) for k, part in enumerate(parts)]
         _watch(jobs, root, parts, frames, progress)

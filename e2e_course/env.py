@@ -117,7 +117,9 @@ def skip_observation(sim) -> None:
 class CourseEnv(gym.Env):
     """The course's task (see the module docstring). ``scenario``: settings checked by
     :func:`~e2e_course.scenario.check_scenario`; ``view``: see :mod:`e2e_course.views`;
-    ``frames=False`` returns black frames (for tests that only need the status)."""
+    ``frames=False`` returns black frames (for tests that only need the status);
+    ``frames="process"`` draws dashcam frames in a second process and returns them pending
+    (:mod:`e2e_course.render_process`; collect uses it)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
@@ -130,7 +132,7 @@ class CourseEnv(gym.Env):
         self.scenario = check_scenario(scenario)
         self.sim = make_sim(road, self.scenario)
         self.view_name, self.road, self.frames, self.render_mode = view, road, frames, render_mode
-        self.view = make_view(view, self.sim, self.scenario)
+        self.view = make_view(view, self.sim, self.scenario, in_process=frames == "process")
         self.side_cameras = tuple(float(d) for d in side_cameras)
         if self.side_cameras and view != "dashcam":
             raise ViewError(f"side cameras need the dashcam view, not {view!r}")
@@ -180,6 +182,8 @@ class CourseEnv(gym.Env):
         return self._frame()
 
     def close(self) -> None:
+        if hasattr(self.view, "close"):
+            self.view.close()
         self.sim.close()
 
     # -- actions ------------------------------------------------------------------------------

@@ -24,6 +24,13 @@ TAKEOVER_SEED_BASE = 20_000    # seeds of drives whose takeovers are recorded (a
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
 DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.views)
 
+# -- the road and traffic the expert records in: collection cycles a preset's conditions per episode --
+CONDITIONS = {
+    "course": {},                                        # the preset's traffic on the curved course
+    "dense traffic": {"vehicles_count": 30, "traffic_speed": [14.0, 22.0], "cut_in_rate": 4.0},
+    "tight curves": {"curve_radius_scale": 0.5, "s_bends": True},
+}
+
 ENV_VAR = "E2E_COURSE_PRESET"
 DEFAULT_PRESET = "laptop"
 
@@ -44,6 +51,7 @@ class Preset:
     side_cameras_m: float | None = None   # NVIDIA's side cameras this far left and right (frames count
                                           # towards collect_frames); None, every preset: the centre camera
                                           # only, as the paper had (bench/side_cameras.py: no gain overall)
+    collect_conditions: tuple = ("course",)   # CONDITIONS cycled per collection episode (notebook 01)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -59,16 +67,17 @@ class Preset:
         return self.collect_frames // self.cameras
 
 
+ALL_CONDITIONS = tuple(CONDITIONS)
 PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=600, episode_seconds=20, train_frames=500, val_frames=100,
                     epochs=2, batch_size=64, patience=2, eval_episodes=6, eval_seconds=10,
                     vehicles_count=12),
-    "laptop": Preset("laptop", collect_frames=12_000, episode_seconds=60, train_frames=10_000,
+    "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
-                     eval_seconds=90, vehicles_count=20),
+                     eval_seconds=90, vehicles_count=20, collect_conditions=ALL_CONDITIONS),
     "paper": Preset("paper", collect_frames=85_000, episode_seconds=120, train_frames=70_000,
                     val_frames=15_000, epochs=20, batch_size=128, patience=4, eval_episodes=10,
-                    eval_seconds=300, vehicles_count=20),
+                    eval_seconds=300, vehicles_count=20, collect_conditions=ALL_CONDITIONS),
 }
 
 

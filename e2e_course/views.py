@@ -94,9 +94,13 @@ class DashcamView:
         return self.renderer.render(self.sim.road, self.sim.vehicle, labels=labels, shift_m=shift_m)
 
 
-def make_view(view: str, sim, scenario: dict | None = None):
-    """The view object for ``view`` on simulator ``sim`` (a highway-env env)."""
+def make_view(view: str, sim, scenario: dict | None = None, in_process: bool = False):
+    """The view object for ``view`` on simulator ``sim`` (a highway-env env); ``in_process``:
+    dashcam frames drawn in a second process (:mod:`e2e_course.render_process`)."""
     scenario = scenario or {}
     if check_view(view) == "dashcam":
+        if in_process:
+            from .render_process import ProcessDashcamView
+            return ProcessDashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
         return DashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
     return TopDownView(sim, view)

@@ -9,7 +9,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "e2e_course"
 # ground floor 0 ... face 6; a module may import from its own layer or any lower one
 LAYERS = {
     0: ["_version", "errors", "controls", "presets", "files", "stats"],
-    1: ["scenario", "camera", "dashcam", "views", "env", "models", "backbones", "device", "distributed"],
+    1: ["scenario", "camera", "dashcam", "render_process", "views", "env", "models", "backbones", "device", "distributed"],
     2: ["dataset", "preprocess", "augment", "balance", "data", "weights", "checkpoint", "features"],
     3: ["backends", "drivers", "gta"],
     4: ["loop"],

@@ -20,6 +20,10 @@ def add_arguments(p) -> None:
                    help="also record from cameras OFFSET_M metres left and right (dashcam view), labelled "
                         "to steer back to the centre in 2 s, tagged side_camera (default: the preset's "
                         "side_cameras_m, none in every preset; 0 turns them off)")
+    p.add_argument("--conditions", default=None, metavar="NAMES",
+                   help="road and traffic conditions cycled per episode, comma-separated, from: "
+                        "course, dense traffic, tight curves (default: the preset's collect_conditions; "
+                        "--scenario-config settings override theirs)")
     add_view(p)
     add_preset(p)
     add_scenario(p)
@@ -31,7 +35,7 @@ def run(args) -> int:
     from ..evaluate import load_scenario_config
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
-                side_cameras=args.side_cameras, workers=args.workers, frame_encoding=args.frame_encoding,
+                side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions, frame_encoding=args.frame_encoding,
                 progress=not args.no_progress)
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")
