@@ -132,7 +132,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
                                extra={"label_mode": label_mode, "view": view, "scenario": scenario,
                                       "conditions": worlds.configs, "mix": mix, "driver": "expert",
                                       "side_cameras_m": side_cameras},
-                               frame_encoding=frame_encoding, background=True)
+                               frame_encoding=frame_encoding)
     observers = [recorder, SideCameraRecorder(recorder)] if side_cameras else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]

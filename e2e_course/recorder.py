@@ -14,11 +14,8 @@ Recording again into the same folder resumes the same dataset.
 """
 from __future__ import annotations
 
-import json
 import os
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +34,7 @@ from .dataset import (
     read_manifest,
     shard_paths,
 )
-from .files import atomic_save_npy, atomic_write_text, fsync_dir
+from .files import atomic_save_npy, atomic_write_json, fsync_dir
 from .loop import Observer
 
 UNITS = {"steering": "-100 (left) .. 100 (right)", "throttle": "-60 (full brake) .. 60 (full throttle)",
@@ -142,15 +139,10 @@ def remove_orphans(root: Path, manifest: dict) -> None:
             p.unlink()
 
 
-def manifest_text(manifest: dict) -> str:
-    """The manifest as written, stamped with the time and the package version."""
+def write_manifest(root: Path, manifest: dict) -> None:
     manifest["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     manifest["package_version"] = __version__
-    return json.dumps(manifest, indent=1)
-
-
-def write_manifest(root: Path, manifest: dict) -> None:
-    atomic_write_text(root / MANIFEST, manifest_text(manifest))
+    atomic_write_json(root / MANIFEST, manifest)
 
 
 # -- frames in memory, then on disk -------------------------------------------------------------
@@ -231,13 +223,11 @@ class DatasetRecorder(Observer):
     ``frame_shape`` and ``backend`` (and ``extra["view"]``) must match an existing dataset at
     ``out`` (then it resumes); ``extra`` lands in the manifest's settings (scenario, view,
     label mode, strategy mix). Other observers add frames with :meth:`record` (side cameras).
-    ``background=True`` writes in a thread while driving goes on (collect does): a crash then
-    loses at most the last two flush intervals, and :meth:`close` waits for the writes.
     """
 
     def __init__(self, out: str | os.PathLike, frame_shape, backend: str, fps: float,
                  flush_seconds: float = 1.0, shard_frames: int = 2048, extra: dict | None = None,
-                 frame_encoding: str | None = None, background: bool = False):
+                 frame_encoding: str | None = None):
         self.root = Path(out)
         self.frame_shape = tuple(int(x) for x in frame_shape)
         self.flush_every = max(1, int(round(fps * flush_seconds)))
@@ -263,10 +253,6 @@ class DatasetRecorder(Observer):
         self._episode: dict | None = None
         self.episode_tags: dict = {}       # noted in each new episode's record (collect: its condition)
         self._step = 0
-        self._manifest_lock = threading.RLock()      # the writer thread serialises what the loop updates
-        self._writer = ThreadPoolExecutor(1, thread_name_prefix="recorder") if background else None
-        self._writes: list = []
-        self._in_flight = 0
 
     def _unfinished_chunks(self) -> list[dict]:
         """The trailing chunk shards (a crashed run's chunks get compacted too)."""
@@ -284,8 +270,7 @@ class DatasetRecorder(Observer):
 
     @property
     def frames_recorded(self) -> int:
-        with self._manifest_lock:
-            return self.manifest["counts"]["frames"] + self._in_flight + len(self.buffer)
+        return self.manifest["counts"]["frames"] + len(self.buffer)
 
     # -- observer hooks ---------------------------------------------------------------
     def episode_start(self, summary, obs) -> None:
@@ -293,10 +278,9 @@ class DatasetRecorder(Observer):
             raise DatasetError(f"backend frame {obs.frame.shape} does not match recorder {self.frame_shape}")
         self._episode = {"episode": int(summary.episode), "seed": summary.seed, "frames": 0,
                          "collisions": 0, "lane_departures": 0, "per_strategy": {}, **self.episode_tags}
-        with self._manifest_lock:
-            self.manifest["episodes"].append(self._episode)
-            if summary.seed is not None:
-                self.manifest["seeds"].append(int(summary.seed))
+        self.manifest["episodes"].append(self._episode)
+        if summary.seed is not None:
+            self.manifest["seeds"].append(int(summary.seed))
         self._step = 0
 
     def step(self, obs, decision, next_obs) -> None:
@@ -304,12 +288,10 @@ class DatasetRecorder(Observer):
         self.last_step, self._step = self._step, self._step + 1
         n = next_obs.status
         departed = int(n.out_of_lane and not n.collided)
-        if n.collided or departed:
-            with self._manifest_lock:
-                self._episode["collisions"] += int(n.collided)
-                self._episode["lane_departures"] += departed
-                self.manifest["collisions"] += int(n.collided)
-                self.manifest["unintended_lane_departures"] += departed
+        self._episode["collisions"] += int(n.collided)
+        self._episode["lane_departures"] += departed
+        self.manifest["collisions"] += int(n.collided)
+        self.manifest["unintended_lane_departures"] += departed
 
     def record(self, frame, label, status, strategy: str, executed, lateral_offset: float | None = None,
                step: int | None = None) -> None:
@@ -328,62 +310,31 @@ class DatasetRecorder(Observer):
 
     def episode_end(self, summary) -> None:
         self.flush()
-        self._job(self.compact)
+        self.compact()
 
     def close(self) -> None:
-        """Write what is buffered (and wait for the writer) and let other recordings use the folder."""
-        try:
-            self.flush()
-            self._job(self.compact)
-            self.wait()
-        finally:
-            if self._writer is not None:
-                self._writer.shutdown(wait=True)
-                self._writer = None
-            if self._lock is not None:
-                self._lock.unlink(missing_ok=True)
-                self._lock = None
+        """Write what is buffered and let other recordings use the folder."""
+        self.flush()
+        self.compact()
+        if self._lock is not None:
+            self._lock.unlink(missing_ok=True)
+            self._lock = None
 
     # -- writing ------------------------------------------------------------------------
     def flush(self) -> None:
-        """Write buffered frames as a chunk shard, then commit it in the manifest (in the
-        writer thread with ``background``)."""
+        """Write buffered frames as a chunk shard, then commit it in the manifest."""
         if not len(self.buffer):
             return
         frames, controls, meta = self.buffer.take()
-        with self._manifest_lock:
-            self._in_flight += len(meta)
-        self._job(self._commit, frames, controls, meta, self._episode)
-
-    def _commit(self, frames, controls, meta, episode) -> None:
         entry = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
-        with self._manifest_lock:
-            self.manifest["shards"].append(entry)
-            self._chunks.append(entry)
-            count_frames(self.manifest, episode, meta)
-            self._in_flight -= len(meta)
-            text = manifest_text(self.manifest)
-        atomic_write_text(self.root / MANIFEST, text)     # the commit point, outside the lock
+        self.manifest["shards"].append(entry)
+        self._chunks.append(entry)
+        count_frames(self.manifest, self._episode, meta)
+        write_manifest(self.root, self.manifest)
         if sum(c["frames"] for c in self._chunks) >= self.shard_frames:
             self.compact()
 
     def compact(self) -> None:
         if len(self._chunks) > 1:
-            with self._manifest_lock:
-                compact(self.root, self.manifest, self._chunks)
-        self._chunks = []
-
-    def _job(self, fn, *args) -> None:
-        """Run ``fn`` now, or queue it for the writer thread (raising an earlier write's error)."""
-        if self._writer is None:
-            fn(*args)
-            return
-        self._writes = [w for w in self._writes if not w.done() or w.result() is not None]
-        self._writes.append(self._writer.submit(fn, *args))
-
-    def wait(self) -> None:
-        """Wait for the writer thread's queued writes; raises the first one's error."""
-        writes, self._writes = self._writes, []
-        for w in writes:
-            w.result()
+            compact(self.root, self.manifest, self._chunks)
         self._chunks = []

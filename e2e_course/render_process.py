@@ -92,7 +92,7 @@ def _serve(conn, lighting: str, shadows: float, seed: int) -> None:
 class PendingFrame:
     """A frame being drawn in the render process; ``np.asarray(pending)`` waits for it."""
 
-    def __init__(self, source: "RenderProcess", shape: tuple):
+    def __init__(self, source: RenderProcess, shape: tuple):
         self.source, self.shape, self._frame = source, shape, None
         self.dtype = np.dtype(np.uint8)
 

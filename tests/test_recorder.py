@@ -126,30 +126,3 @@ def test_manifest_is_plain_json_with_units(tmp_path):
     assert m["schema_version"] == 1 and "throttle" in m["units"] and m["frame_dtype"] == "uint8"
     assert m["package_version"] and m["collisions"] == 0 and m["unintended_lane_departures"] == 0
 
-
-def test_background_writing_records_the_same_dataset_and_close_waits_for_it(tmp_path):
-    record(tmp_path / "fg", 95, flush_seconds=0.5, shard_frames=40)
-    rec = record(tmp_path / "bg", 95, flush_seconds=0.5, shard_frames=40, background=True)
-    fg, bg = open_dataset(tmp_path / "fg"), open_dataset(tmp_path / "bg")
-    n = len(fg)                               # the drift leaves the road after 61 steps
-    assert n == len(bg) == rec.frames_recorded == 61 and len(bg.manifest["shards"]) == 2
-    assert np.array_equal(fg.frames_at(range(n)), bg.frames_at(range(n)))
-    assert np.array_equal(fg.controls, bg.controls) and list(bg.meta["step"]) == list(range(n))
-    assert bg.manifest["counts"] == fg.manifest["counts"] and bg.manifest["episodes"] == fg.manifest["episodes"]
-    assert not list((tmp_path / "bg" / "shards").glob("chunk-*")) and not (tmp_path / "bg" / ".writer.lock").exists()
-
-
-def test_a_failed_background_write_is_raised_and_the_folder_released(tmp_path, monkeypatch):
-    import e2e_course.recorder as recorder
-
-    def full_disk(*args, **kwargs):
-        raise OSError(28, "No space left on device")
-    monkeypatch.setattr(recorder, "write_chunk", full_disk)
-    b = DriftBackend()
-    rec = DatasetRecorder(tmp_path / "ds", b.frame_shape, b.name, b.fps, background=True)
-    with pytest.raises(OSError, match="No space left"):
-        try:                                   # as collect does: the recorder is closed whatever happens
-            run_episode(b, ConstantDriver(5, 20), [rec], max_steps=30)
-        finally:
-            rec.close()
-    assert not (tmp_path / "ds" / ".writer.lock").exists()

@@ -20,7 +20,9 @@ from .base import DrivingStatus, Observation
 class HighwayBackend:
     """The embedded default world. ``scenario``: settings of
     :data:`~e2e_course.scenario.SETTINGS` (lanes, traffic, curves, duration, lag, lighting);
-    ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames."""
+    ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames;
+    ``render="process"`` for dashcam frames drawn in a second process, returned pending
+    (:mod:`e2e_course.render_process`)."""
 
     name = "highway"
 
