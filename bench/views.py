@@ -1,7 +1,7 @@
 """The two perception problems side by side: PilotNet learned on dashcam frames against the same
 recipe on top-down (heading) frames, one preset, one run.
 
-    nice python bench/views.py [--preset laptop] [--out runs/bench-views] [--views dashcam,heading]
+    nice python bench/views.py [--preset laptop] [--out runs/bench-views] [--views dashcam,heading] [--reuse runs/laptop]
 
 For each view: the scripted expert records the preset's expert steps with the centre camera only
 (side cameras exist only for the dashcam, so both views get the same driving), PilotNet trains on them
@@ -9,6 +9,10 @@ For each view: the scripted expert records the preset's expert steps with the ce
 10,000, traffic, curved course, gain 1.5, cap 60 %). Each stage resumes from ``--out``. The table
 shows, per view, the collection rate, the best validation loss, time to failure, autonomy with
 its 95 % bootstrap interval, failures, mean |lateral offset| and closed-loop FPS.
+
+``--reuse RUN`` takes the dashcam side's recording and PilotNet from a pipeline run folder of
+the same preset (``e2e-course pipeline`` records and trains exactly this), so only the top-down
+side is recorded and trained anew; the held-out drives are done here either way.
 """
 from __future__ import annotations
 
@@ -46,6 +50,17 @@ def run_view(view: str, preset, out: Path) -> dict:
     return result
 
 
+def reuse_dashcam(run: Path, side: Path) -> None:
+    """Link a pipeline run's dashcam recording and PilotNet as this bench's dashcam side."""
+    for name in ("data", "pilotnet"):
+        if not (run / name).is_dir():
+            raise SystemExit(f"--reuse {run}: it has no {name}/ (run e2e-course pipeline there first)")
+        link = side / name
+        if not link.exists():
+            side.mkdir(parents=True, exist_ok=True)
+            link.symlink_to((run / name).resolve())
+
+
 def table(results: list, preset) -> str:
     from e2e_course.stats import autonomy_interval
     head = ("| view | frames | best val MSE (epoch) | median TTF (s) | autonomy % [95 % CI] | collisions | "
@@ -69,9 +84,13 @@ def main() -> None:
     ap.add_argument("--preset", default="laptop")
     ap.add_argument("--out", default=None)
     ap.add_argument("--views", default="dashcam,heading")
+    ap.add_argument("--reuse", default=None, metavar="RUN", help="a pipeline run folder: its data and PilotNet "
+                    "are the dashcam side")
     a = ap.parse_args()
     preset = get_preset(a.preset)
     out = Path(a.out or f"runs/bench-views-{preset.name}")
+    if a.reuse:
+        reuse_dashcam(Path(a.reuse), out / "dashcam")
     results = [run_view(v, preset, out) for v in a.views.split(",")]
     print(table(results, preset))
 
