@@ -13,7 +13,7 @@ On the course scenario, same config for all four:
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
    fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed;
 5. (dashcam view) recorded, with the frames drawn in a render process while the simulator steps
-   on: how ``collect`` records where a second core is free; its CPU column counts both processes.
+   on (``collect(render_process=True)``); its CPU column counts both processes.
 
 Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
 reversed every other round) so that a busy machine affects each alike; the table shows medians
@@ -193,7 +193,7 @@ def main(argv=None) -> None:
             ("loop: + expert (run_episode, nothing written)", "expert"),
             ("recorded: + DatasetRecorder to disk", "recorded")]
     if "rendered" in modes:
-        rows.insert(4, ("... + frames drawn in a render process (collect)", "pipelined"))
+        rows.insert(4, ("recorded, frames drawn in a render process", "pipelined"))
         rows.append(("bare highway-env: step + its top-down render", "rendered"))
     for label, k in rows:
         print(f"| {label:46s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")

@@ -3,7 +3,7 @@ camera only and by the centre and side cameras, driven on the same benchmark see
 
     nice python bench/side_cameras.py [--preset laptop] [--offset 1.0] [--levels cruise,traffic,curves]
 
-Both record the preset's expert steps (``collect_steps``: 12,000 on laptop, the same seeds and
+Both record the preset's expert steps (``collect_steps``: 18,000 on laptop, the same seeds and
 episodes). ``without``: the centre camera only; for a preset without side cameras (all of them)
 that is the run folder's ``data`` and ``pilotnet``, as the pipeline made them. ``with``: each
 step also seen from cameras ``--offset`` m left and right (a third of the frames are centre

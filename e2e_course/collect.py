@@ -34,16 +34,6 @@ class ProgressBar(Observer):
         self.bar.close()
 
 
-RENDER_PROCESS_MIN_FRAMES = 1000   # below this a render process's start (about 1 s) is not worth it
-
-
-def render_processes_gain(simulators: int) -> bool:
-    """Whether each of ``simulators`` recording processes can have a render process of its own
-    on a free core (POSIX only)."""
-    import os
-    return os.name == "posix" and (os.cpu_count() or 1) >= 2 * simulators
-
-
 RETURN_SECONDS = 2.0       # NVIDIA: side-camera labels steer back to the centre in 2 s
 
 
@@ -95,7 +85,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
             side_cameras: float | None = None, workers: int = 1, seed_stride: int = 1,
             frame_encoding: str | None = None, backend=None, conditions=None,
-            render_process: bool | None = None) -> CollectResult:
+            render_process: bool = False) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
     Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
@@ -106,9 +96,9 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     processes (:func:`collect_parallel`). ``frame_encoding="png"`` stores each frame as a PNG
     (lossless, several times smaller; see ``bench/storage.py``). ``conditions``: names of
     :data:`~e2e_course.presets.CONDITIONS` cycled per episode (default: the preset's
-    ``collect_conditions``); ``scenario`` settings override theirs. ``render_process``: draw the
-    dashcam frames in a second process while the simulator steps on (same frames; default: for
-    recordings of ``RENDER_PROCESS_MIN_FRAMES`` or more where a second core is free).
+    ``collect_conditions``); ``scenario`` settings override theirs. ``render_process=True`` draws the
+    dashcam frames in a second process while the simulator steps on (the same frames; POSIX;
+    ``bench/collect.py`` measures what it gains, which is little so far: off by default).
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
@@ -120,12 +110,11 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     conditions = check_conditions(p.collect_conditions if conditions is None else conditions)
     if workers > 1 or is_parts_dataset(out):
         return collect_parallel(out, frames, max(workers, 1), seed, mix, p, label_mode, view, scenario,
-                                episode_seconds, progress, side_cameras, frame_encoding, conditions)
+                                episode_seconds, progress, side_cameras, frame_encoding, conditions,
+                                render_process)
     mix = parse_mix(mix)
-    if render_process is None:
-        render_process = view == "dashcam" and frames >= RENDER_PROCESS_MIN_FRAMES and render_processes_gain(1)
     worlds = ConditionBackends({"vehicles_count": p.vehicles_count}, scenario or {}, conditions, view,
-                               side_cameras, backend, "process" if render_process else True)
+                               side_cameras, backend, "process" if render_process and view == "dashcam" else True)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
     backend = worlds.backend(0)
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
@@ -216,7 +205,7 @@ def is_parts_dataset(out) -> bool:
 
 def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, label_mode: str, view: str, scenario,
                      episode_seconds, progress: bool, side_cameras, frame_encoding=None,
-                     conditions=None) -> CollectResult:
+                     conditions=None, render_process: bool = False) -> CollectResult:
     """N simulator processes record one dataset: worker ``k`` writes ``out/workers/wk`` (its own shards
     and manifest, so an interrupted worker loses at most its last second) on seeds ``seed + k``,
     ``seed + k + N``, ...; ``out/manifest.json`` lists the workers' folders, and every reader
@@ -228,8 +217,7 @@ def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, lab
     shares = [frames // workers + (1 if k < frames % workers else 0) for k in range(workers)]
     kw = dict(mix=mix, preset=preset, label_mode=label_mode, view=view, scenario=scenario,
               episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers,
-              frame_encoding=frame_encoding, conditions=conditions,
-              render_process=None if render_processes_gain(workers) else False)
+              frame_encoding=frame_encoding, conditions=conditions, render_process=render_process)
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         jobs = [pool.submit(collect, root / part, shares[k], seed + k, **kw) for k, part in enumerate(parts)]
         _watch(jobs, root, parts, frames, progress)

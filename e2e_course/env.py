@@ -119,7 +119,7 @@ class CourseEnv(gym.Env):
     :func:`~e2e_course.scenario.check_scenario`; ``view``: see :mod:`e2e_course.views`;
     ``frames=False`` returns black frames (for tests that only need the status);
     ``frames="process"`` draws dashcam frames in a second process and returns them pending
-    (:mod:`e2e_course.render_process`; collect uses it)."""
+    (:mod:`e2e_course.render_process`; ``collect(render_process=True)``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 

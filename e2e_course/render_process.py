@@ -11,6 +11,10 @@ writes the last second of driving to disk; by then the frames are drawn.
 The render process runs the same :class:`~e2e_course.dashcam.DashcamRenderer` on stand-ins
 for the vehicles that keep each vehicle's identity (a serial number), so a vehicle's colour
 and every frame are the same as when drawn in the simulator's process (a test compares them).
+One render process serves every simulator of a Python process (collect's conditions).
+
+``collect(render_process=True)`` uses it; it is off by default because sending snapshots and
+frames costs the simulator's process about as much as drawing saves (``bench/collect.py``).
 """
 from __future__ import annotations
 
@@ -57,36 +61,50 @@ class _Road:
         self.network, self.vehicles, self.objects = network, [], ()
 
 
-def _serve(conn, lighting: str, shadows: float, seed: int) -> None:
-    """The render process: reset and frame requests in, frames (or an error) out, in order."""
-    from .dashcam import DashcamRenderer, Lighting
-    renderer = DashcamRenderer(lighting=Lighting(time_of_day=lighting, shadows=shadows), seed=seed)
-    road, ego, bodies = None, _Body(), {}
+class _View:
+    """One simulator's scene in the render process: its renderer (lighting), road and vehicles."""
+
+    def __init__(self, lighting: str, shadows: float):
+        from .dashcam import DashcamRenderer, Lighting
+        self.renderer = DashcamRenderer(lighting=Lighting(time_of_day=lighting, shadows=shadows))
+        self.road, self.ego, self.bodies = None, _Body(), {}
+
+    def frames(self, pose, keys, rows, shifts) -> list[bytes]:
+        (x, y, heading), ego = pose, self.ego
+        ego.position, ego.heading = np.array([x, y]), heading
+        self.bodies = {k: self.bodies.get(k) or _Body() for k in keys}
+        for key, (bx, by, bh, length, width) in zip(keys, rows.tolist()):
+            body = self.bodies[key]
+            body.position, body.heading, body.LENGTH, body.WIDTH = np.array([bx, by]), bh, length, width
+        self.road.vehicles = [ego, *self.bodies.values()]
+        return [self.renderer.render(self.road, ego, shift_m=shift).tobytes() for shift in shifts]
+
+
+def _serve(conn) -> None:
+    """The render process: requests of each view in, its frames (or an error) out, in order."""
+    views: dict[int, _View] = {}
     try:
         while True:
             message = conn.recv()
-            if message[0] == "close":
+            kind, vid = message[0], message[1] if len(message) > 1 else None
+            if kind == "close":
                 return
-            if message[0] == "reset":              # a new episode: colours re-seeded, its road
-                renderer.reset(message[1])
-                road, bodies = _Road(pickle.loads(message[2])), {}
-                continue
-            if message[0] == "road":               # the road changed mid-episode
-                road.network = pickle.loads(message[1])
-                continue
-            (x, y, heading), keys, rows, shifts = message[1:]
-            ego.position, ego.heading = np.array([x, y]), heading
-            bodies = {k: bodies.get(k) or _Body() for k in keys}
-            for key, (bx, by, bh, length, width) in zip(keys, rows.tolist()):
-                body = bodies[key]
-                body.position, body.heading, body.LENGTH, body.WIDTH = np.array([bx, by]), bh, length, width
-            road.vehicles = [ego, *bodies.values()]
-            for shift in shifts:
-                conn.send_bytes(renderer.render(road, ego, shift_m=shift).tobytes())
+            if kind == "view":                     # a simulator's dashcam: its light
+                views[vid] = _View(*message[2:])
+            elif kind == "reset":                  # a new episode: colours re-seeded, its road
+                views[vid].renderer.reset(message[2])
+                views[vid].road, views[vid].bodies = _Road(pickle.loads(message[3])), {}
+            elif kind == "road":                   # the road changed mid-episode
+                views[vid].road.network = pickle.loads(message[2])
+            elif kind == "drop":
+                views.pop(vid, None)
+            else:
+                for frame in views[vid].frames(*message[2:]):
+                    conn.send_bytes(frame)
+    except (EOFError, OSError, KeyboardInterrupt):  # the simulator's process closed or was interrupted
+        return
     except Exception:                              # noqa: BLE001 - reported to the simulator's process
         conn.send_bytes(b"ERROR" + traceback.format_exc().encode())
-    except KeyboardInterrupt:
-        return
 
 
 class PendingFrame:
@@ -111,32 +129,59 @@ class RenderProcess:
     a plain ``python -m e2e_course.render_process`` child on one end of a socket pair, not a
     multiprocessing child, so a user's script is never imported again in it."""
 
-    MAX_IN_FLIGHT = 8
+    MAX_IN_FLIGHT = 64            # requests are under 2 kB, so the socket holds them while the child starts
 
-    def __init__(self, frame_shape: tuple, lighting: str = "day", shadows: float = 0.0, seed: int = 0):
+    def __init__(self, frame_shape: tuple):
         ours, theirs = socket.socketpair()
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "e2e_course.render_process", str(theirs.fileno()), lighting, repr(shadows),
-             str(seed)], pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+            [sys.executable, "-m", "e2e_course.render_process", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         theirs.close()
         self._socket = ours
         self.conn = Connection(os.dup(ours.fileno()))
         self.frame_shape = tuple(frame_shape)
         self.pending: collections.deque = collections.deque()
+        self.views = 0
 
-    def reset(self, seed, network) -> None:
-        self._send(("reset", seed, pickle.dumps(network)))
+    _shared: RenderProcess | None = None
 
-    def set_road(self, network) -> None:
-        self._send(("road", pickle.dumps(network)))
+    @classmethod
+    def shared(cls, frame_shape: tuple) -> RenderProcess:
+        """The one render process of this Python process (started on first use), which every
+        :class:`ProcessDashcamView` uses: collect's simulators of several conditions share it."""
+        if cls._shared is None or cls._shared.process.poll() is not None:
+            cls._shared = cls(frame_shape)
+        return cls._shared
 
-    def submit(self, road, ego, shifts) -> list[PendingFrame]:
+    def add_view(self, lighting: str, shadows: float) -> int:
+        self.views += 1
+        vid = next(_serials)
+        self._send(("view", vid, lighting, shadows))
+        return vid
+
+    def drop_view(self, vid: int) -> None:
+        """Forget a view; the process ends with its last view."""
+        self.views -= 1
+        if self.views > 0:
+            self._send(("drop", vid))
+            return
+        self.close()
+        if RenderProcess._shared is self:
+            RenderProcess._shared = None
+
+    def reset(self, vid: int, seed, network) -> None:
+        self._send(("reset", vid, seed, pickle.dumps(network)))
+
+    def set_road(self, vid: int, network) -> None:
+        self._send(("road", vid, pickle.dumps(network)))
+
+    def submit(self, vid: int, road, ego, shifts) -> list[PendingFrame]:
         """Frames of this instant from cameras shifted ``shifts`` m (0: the centre camera)."""
         while self.pending and (len(self.pending) >= self.MAX_IN_FLIGHT or self.conn.poll(0)):
             self._receive_one()
         frames = [PendingFrame(self, self.frame_shape) for _ in shifts]
         self.pending.extend(frames)
-        self._send(("frame", *scene_snapshot(road, ego), tuple(shifts)))
+        self._send(("frame", vid, *scene_snapshot(road, ego), tuple(shifts)))
         return frames
 
     def wait_for(self, frame: PendingFrame) -> None:
@@ -178,15 +223,16 @@ class ProcessDashcamView:
     """The dashcam view with its frames drawn in a :class:`RenderProcess`: ``render`` returns
     :class:`PendingFrame` s. Same frames as :class:`~e2e_course.views.DashcamView`."""
 
-    def __init__(self, sim, lighting: str = "day", shadows: float = 0.0, seed: int = 0):
+    def __init__(self, sim, lighting: str = "day", shadows: float = 0.0):
         from .dashcam import DashcamRenderer
         self.sim = sim
         self.frame_shape = DashcamRenderer().frame_shape
-        self.process = RenderProcess(self.frame_shape, lighting, shadows, seed)
+        self.process = RenderProcess.shared(self.frame_shape)
+        self.vid = self.process.add_view(lighting, shadows)
 
     def reset(self, seed: int | None = None) -> None:
         self._network = self.sim.road.network
-        self.process.reset(seed, self._network)
+        self.process.reset(self.vid, seed, self._network)
 
     def render(self, shift_m: float = 0.0, labels: bool = False):
         return self.render_many((shift_m,), labels)[0]
@@ -197,12 +243,14 @@ class ProcessDashcamView:
             raise ValueError("class maps are drawn in the simulator's process: use DashcamView for labels=True")
         if self.sim.road.network is not self._network:      # a new road mid-episode
             self._network = self.sim.road.network
-            self.process.set_road(self._network)
-        return self.process.submit(self.sim.road, self.sim.vehicle, shifts)
+            self.process.set_road(self.vid, self._network)
+        return self.process.submit(self.vid, self.sim.road, self.sim.vehicle, shifts)
 
     def close(self) -> None:
-        self.process.close()
+        if self.vid is not None:
+            self.process.drop_view(self.vid)
+            self.vid = None
 
 
-if __name__ == "__main__":          # the render process: python -m e2e_course.render_process FD LIGHTING SHADOWS SEED
-    _serve(Connection(int(sys.argv[1])), sys.argv[2], float(sys.argv[3]), int(sys.argv[4]))
+if __name__ == "__main__":          # the render process: python -m e2e_course.render_process FD
+    _serve(Connection(int(sys.argv[1])))

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -102,3 +103,45 @@ def test_a_script_without_a_main_guard_can_collect_with_a_render_process(tmp_pat
                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
     assert run.returncode == 0, run.stderr
     assert run.stdout.count("RECORDED 30") == 1
+
+
+def test_a_render_process_leaves_quietly_when_its_simulator_exits_without_closing(tmp_path):
+    script = tmp_path / "forget.py"
+    script.write_text("import numpy as np\nfrom e2e_course.backends.highway import HighwayBackend\n"
+                      "b = HighwayBackend(render='process')\nnp.asarray(b.reset(seed=0).frame)\n"
+                      "print('CHILD', b.task.view.process.process.pid)\n")
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stderr == ""
+    child = int(run.stdout.split("CHILD")[1])
+    for _ in range(50):                         # it sees the socket close and ends
+        try:
+            if "zombie" in open(f"/proc/{child}/status").read().lower():
+                break
+        except FileNotFoundError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"render process {child} still running after its simulator exited")
+
+
+def test_two_simulators_share_one_render_process_and_each_gets_its_own_frames():
+    scenes = [{"vehicles_count": 15}, {**SCENE, "curve_radius_scale": 0.5}]
+    inline = [HighwayBackend(scenario=s) for s in scenes]
+    shared = [HighwayBackend(scenario=s, render="process") for s in scenes]
+    try:
+        assert shared[0].task.view.process is shared[1].task.view.process
+        got = {k: [[], []] for k in ("inline", "shared")}
+        for name, pair in (("inline", inline), ("shared", shared)):
+            for k, b in enumerate(pair):
+                got[name][k].append(np.asarray(b.reset(seed=5 + k).frame))
+            for _ in range(30):                 # the two simulators step in turn
+                for k, b in enumerate(pair):
+                    got[name][k].append(np.asarray(b.step(Controls(0.0, 20.0)).frame))
+        for k in range(2):
+            assert_same_frames(np.stack(got["inline"][k]), np.stack(got["shared"][k]))
+        assert not np.array_equal(got["shared"][0][-1], got["shared"][1][-1])
+    finally:
+        process = shared[0].task.view.process
+        for b in inline + shared:
+            b.close()
+    assert process.process.poll() is not None          # it ended with its last simulator

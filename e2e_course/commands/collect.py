@@ -35,8 +35,8 @@ def run(args) -> int:
     from ..evaluate import load_scenario_config
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
-                side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions, frame_encoding=args.frame_encoding,
-                progress=not args.no_progress)
+                side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions,
+                frame_encoding=args.frame_encoding, progress=not args.no_progress)
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")
     return 0
