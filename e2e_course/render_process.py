@@ -129,7 +129,7 @@ class RenderProcess:
     a plain ``python -m e2e_course.render_process`` child on one end of a socket pair, not a
     multiprocessing child, so a user's script is never imported again in it."""
 
-    MAX_IN_FLIGHT = 64            # requests are under 2 kB, so the socket holds them while the child starts
+    MAX_IN_FLIGHT = 32            # requests are at most about 3 kB (60 cars): 32 fit in a socket buffer
 
     def __init__(self, frame_shape: tuple):
         ours, theirs = socket.socketpair()
