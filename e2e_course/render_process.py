@@ -132,6 +132,9 @@ class RenderProcess:
     MAX_IN_FLIGHT = 32            # requests are at most about 3 kB (60 cars): 32 fit in a socket buffer
 
     def __init__(self, frame_shape: tuple):
+        if os.name != "posix":
+            raise RenderProcessError("render_process=True needs Linux or macOS (a socket pair handed to the child); "
+                                     "here collect must draw the frames in place (its default, render_process=False)")
         ours, theirs = socket.socketpair()
         self.process = subprocess.Popen(
             [sys.executable, "-m", "e2e_course.render_process", str(theirs.fileno())],

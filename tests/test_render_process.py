@@ -145,3 +145,10 @@ def test_two_simulators_share_one_render_process_and_each_gets_its_own_frames():
         for b in inline + shared:
             b.close()
     assert process.process.poll() is not None          # it ended with its last simulator
+
+
+def test_outside_posix_the_render_process_is_refused_with_the_reason(monkeypatch):
+    from e2e_course import render_process
+    monkeypatch.setattr(render_process.os, "name", "nt")
+    with pytest.raises(RenderProcessError, match="needs Linux or macOS"):
+        render_process.RenderProcess((88, 200, 3))
