@@ -21,6 +21,8 @@ of wall-clock and of CPU-time rates. Target: recorded >= 0.9 x bare.
 
 ``--workers N`` then times ``collect`` of the same number of frames with 1 and with N simulator
 processes (same run, alternating), and projects the paper preset's 85,000 frames on 8 cores.
+``--collect-render-process`` times a whole laptop ``collect`` (its three conditions) of
+``--frames`` frames drawn in place and in a render process, alternating.
 """
 from __future__ import annotations
 
@@ -149,7 +151,9 @@ def main(argv=None) -> None:
     ap.add_argument("--view", default="dashcam", choices=["dashcam", "heading", "world"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=0, help="also compare collect() with 1 and N processes")
-    ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the worker comparison")
+    ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the collect comparisons")
+    ap.add_argument("--collect-render-process", action="store_true",
+                    help="also compare whole collect() runs with and without the render process")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*share an object.*")   # gymnasium's checker, about info dicts
 
@@ -211,6 +215,8 @@ def main(argv=None) -> None:
           f"about {PAPER_FRAMES / w['recorded'] / 60:.0f} min to record at {w['recorded']:.0f} frames/s")
     if args.workers > 1:
         compare_workers(args)
+    if args.collect_render_process:
+        compare_render_process(args)
 
 
 def compare_workers(args) -> None:
@@ -235,6 +241,24 @@ def compare_workers(args) -> None:
     per_core = many / min(args.workers, cores)
     print(f"projected paper preset ({PAPER_FRAMES:,} frames) on 8 cores at {per_core:.0f} frames/s per process: "
           f"about {PAPER_FRAMES / (8 * per_core) / 60:.0f} min (1 process: {PAPER_FRAMES / one / 60:.0f} min)")
+
+
+def compare_render_process(args) -> None:
+    """Whole laptop collect() runs, frames drawn in place against in a render process, 2 rounds alternating."""
+    from e2e_course.collect import collect
+    rates = {False: [], True: []}
+    for r in range(2):
+        for mode in ((False, True) if r % 2 == 0 else (True, False)):
+            out = Path(tempfile.mkdtemp(prefix="e2e-bench-render-process-")) / "ds"
+            with Clock() as c:
+                collect(out, frames=args.frames, preset="laptop", view="dashcam", progress=False, render_process=mode)
+            shutil.rmtree(out.parent, ignore_errors=True)
+            rates[mode].append(args.frames / c.wall)
+    inline, process = statistics.median(rates[False]), statistics.median(rates[True])
+    print()
+    print(f"collect() of {args.frames} frames, laptop conditions, one simulator process:")
+    print(f"| frames drawn | frames/s | x in place |\n|---|---:|---:|\n| in place | {inline:.1f} | 1.00 |\n"
+          f"| in a render process | {process:.1f} | {process / inline:.2f} |")
 
 
 if __name__ == "__main__":

@@ -237,17 +237,14 @@ class ProcessDashcamView:
         self._network = self.sim.road.network
         self.process.reset(self.vid, seed, self._network)
 
-    def render(self, shift_m: float = 0.0, labels: bool = False):
-        return self.render_many((shift_m,), labels)[0]
-
-    def render_many(self, shifts, labels: bool = False) -> list[PendingFrame]:
-        """Pending frames of this instant from the cameras at ``shifts``, in one request."""
+    def render(self, shift_m: float = 0.0, labels: bool = False) -> PendingFrame:
+        """The pending frame of this instant from the camera moved ``shift_m`` sideways."""
         if labels:
             raise ValueError("class maps are drawn in the simulator's process: use DashcamView for labels=True")
         if self.sim.road.network is not self._network:      # a new road mid-episode
             self._network = self.sim.road.network
             self.process.set_road(self.vid, self._network)
-        return self.process.submit(self.vid, self.sim.road, self.sim.vehicle, shifts)
+        return self.process.submit(self.vid, self.sim.road, self.sim.vehicle, (shift_m,))[0]
 
     def close(self) -> None:
         if self.vid is not None:
