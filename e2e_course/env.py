@@ -303,8 +303,12 @@ class CourseEnv(gym.Env):
             gap = lane.local_coordinates(front.position)[0] - s - v.LENGTH
             return (float(gap), float(front.speed)) if 0 <= gap + v.LENGTH <= horizon else None
         ego_s, best = net.station(index, s), None
+        (px, py), reach = v.position.tolist(), (1.2 * horizon + 20.0) ** 2    # arcs: stations rescaled by < 1.2
         for o in self.sim.road.vehicles:
             if o is v:
+                continue
+            ox, oy = o.position.tolist()
+            if (ox - px) ** 2 + (oy - py) ** 2 > reach:        # too far to be within the horizon along the road
                 continue
             a, b = net.segments[net.segment_of(o.lane_index)]
             ref = net.graph[a][b][index[2]]

@@ -28,6 +28,11 @@ WHEELBASE = 5.0          # highway-env's kinematic car: heading rate ~ v * delta
 LABEL_MODES = ("corrective", "executed")
 
 
+def clamp(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` for one float, the same value at a tenth of the cost (the expert runs every step)."""
+    return float(min(max(x, lo), hi))
+
+
 class MixError(CourseError, ValueError):
     pass
 
@@ -121,10 +126,10 @@ class ExpertDriver(Driver):
         """Stick units that steer towards ``target_offset`` from the lane centre."""
         v = max(status.speed, 5.0)
         error = status.lateral_offset - target_offset
-        heading_wanted = math.asin(float(np.clip(-0.5 * error / v, -0.2, 0.2)))
+        heading_wanted = math.asin(clamp(-0.5 * error / v, -0.2, 0.2))
         rate = 2.0 * (heading_wanted - status.heading_error) + v * (status.curvature or 0.0)
         delta = WHEELBASE * rate / v
-        return float(np.clip(delta / self.steering_range * 100.0, -100, 100))
+        return clamp(delta / self.steering_range * 100.0, -100, 100)
 
     def longitudinal_law(self, status, speed_wanted: float, headway: float | None, min_gap: float = 6.0) -> float:
         """IDM acceleration towards ``speed_wanted`` keeping ``headway`` s behind the car ahead
@@ -135,7 +140,7 @@ class ExpertDriver(Driver):
             dv = v - (status.front_speed or 0.0)
             s_star = min_gap + max(v * headway + v * dv / (2 * math.sqrt(a_max * b)), 0.0)
             acc -= a_max * (s_star / max(status.front_gap, 0.5)) ** 2
-        return float(np.clip(acc, -6.0, a_max))
+        return clamp(acc, -6.0, a_max)
 
     def act(self, obs: Observation) -> DriverOutput:
         s = obs.status
@@ -154,7 +159,7 @@ class ExpertDriver(Driver):
             if self.phase == "drift":      # drift out to just past the marking, at any speed
                 road = WHEELBASE * (s.curvature or 0.0) / self.steering_range * 100.0   # what the curve needs
                 outward = self.lateral_law(s, self.drift_sign * (self.drift_limit + 0.6)) - road
-                wanted_steer = road + float(np.clip(outward, -self.drift_bias, self.drift_bias))
+                wanted_steer = road + clamp(outward, -self.drift_bias, self.drift_bias)
                 label_steer = corrective
                 if abs(s.lateral_offset) >= self.drift_limit or t >= self.until:
                     self.phase, self.until = "recover", t + 5.0
@@ -176,12 +181,12 @@ class ExpertDriver(Driver):
         dt = 1.0 / 15.0
         max_step = self.steer_rate * dt
         self.noise += -self.noise * dt + self.noise_sigma * math.sqrt(2 * dt) * self.rng.standard_normal()
-        self.steer += float(np.clip(wanted_steer - self.steer, -max_step, max_step))
-        steer = float(np.clip(self.steer + self.noise, -100, 100))
+        self.steer += clamp(wanted_steer - self.steer, -max_step, max_step)
+        steer = clamp(self.steer + self.noise, -100, 100)
         acc = self.longitudinal_law(s, speed_wanted, headway)
         throttle_wanted = throttle_for_acceleration(acc, s.speed)
         up, down = 90.0 * dt, 240.0 * dt       # the brake is pressed faster than the throttle
-        self.throttle += float(np.clip(throttle_wanted - self.throttle, -down, up))
+        self.throttle += clamp(throttle_wanted - self.throttle, -down, up)
         controls = Controls.clipped(steer, self.throttle)
         label = None
         if label_steer is not None and self.label_mode == "corrective":
