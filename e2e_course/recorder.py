@@ -155,9 +155,9 @@ class FrameBuffer:
     def __len__(self) -> int:
         return len(self.frames)
 
-    def add(self, frame, label, meta_row: tuple) -> None:
+    def add(self, frame, controls: tuple, meta_row: tuple) -> None:
         self.frames.append(frame)
-        self.controls.append((label.steering, label.throttle))
+        self.controls.append(controls)
         self.meta.append(meta_row)
 
     def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -170,7 +170,8 @@ class FrameBuffer:
 
 def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.ndarray,
                 encoding: str = "raw") -> dict:
-    """The .npy files of one chunk shard, each atomic; returns its manifest entry."""
+    """The .npy files of one chunk shard, each atomic; returns its manifest entry (with the
+    arrays as written under ``"arrays"``, which :func:`compact` merges without reading them back)."""
     name = f"chunk-{time.time_ns():x}"
     paths = shard_paths(root, name, encoding)
     arrays = {"frames": frames, "controls": controls, "meta": meta}
@@ -179,7 +180,7 @@ def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.n
     for key, array in arrays.items():
         atomic_save_npy(paths[key], array, sync_dir=False)
     fsync_dir(root / SHARD_DIR)       # the three renames, before the manifest names them
-    return {"name": name, "frames": len(frames)}
+    return {"name": name, "frames": len(frames), "arrays": arrays}
 
 
 def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
@@ -190,7 +191,8 @@ def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
     name = f"shard-{n_shards:05d}-{time.time_ns():x}"
     out = shard_paths(root, name, encoding)
     for key in out:
-        pieces = [np.load(p[key], allow_pickle=False) for p in parts]
+        pieces = [c["arrays"][key] if "arrays" in c else np.load(p[key], allow_pickle=False)
+                  for c, p in zip(chunks, parts)]
         if key == "offsets":          # each chunk's offsets start at 0: shift them along the merged blob
             starts = np.cumsum([0] + [int(p[-1]) for p in pieces[:-1]])
             pieces = [pieces[0]] + [p[1:] + s for p, s in zip(pieces[1:], starts[1:])]
@@ -204,6 +206,19 @@ def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
     for p in parts:
         for f in p.values():
             f.unlink(missing_ok=True)
+
+
+def meta_row(episode: int, seed, step: int, status, strategy: str, executed, lateral_offset=None) -> tuple:
+    """One frame's metadata row (``META_DTYPE``'s fields, in order)."""
+    lat = status.lateral_offset if lateral_offset is None else lateral_offset
+    return (episode, -1 if seed is None else seed, step, status.time, STRATEGIES.index(strategy), status.speed,
+            np.nan if lat is None else lat, np.nan if status.heading_error is None else status.heading_error,
+            -1 if status.lane_index is None else status.lane_index, executed.steering, executed.throttle)
+
+
+def departures(status) -> tuple[int, int]:
+    """(collision, unintended lane departure) of a step's outcome, 0 or 1 each."""
+    return int(status.collided), int(status.out_of_lane and not status.collided)
 
 
 def count_frames(manifest: dict, episode: dict, meta: np.ndarray) -> None:
@@ -276,21 +291,26 @@ class DatasetRecorder(Observer):
     def episode_start(self, summary, obs) -> None:
         if obs.frame.shape != self.frame_shape:
             raise DatasetError(f"backend frame {obs.frame.shape} does not match recorder {self.frame_shape}")
-        self._episode = {"episode": int(summary.episode), "seed": summary.seed, "frames": 0,
-                         "collisions": 0, "lane_departures": 0, "per_strategy": {}, **self.episode_tags}
+        self.start_episode(int(summary.episode), summary.seed, self.episode_tags)
+
+    def start_episode(self, episode: int, seed, tags: dict) -> None:
+        self._episode = {"episode": episode, "seed": seed, "frames": 0,
+                         "collisions": 0, "lane_departures": 0, "per_strategy": {}, **tags}
         self.manifest["episodes"].append(self._episode)
-        if summary.seed is not None:
-            self.manifest["seeds"].append(int(summary.seed))
+        if seed is not None:
+            self.manifest["seeds"].append(int(seed))
         self._step = 0
 
     def step(self, obs, decision, next_obs) -> None:
         self.record(obs.frame, decision.target, obs.status, decision.strategy, decision.controls)
+        self.count_outcome(*departures(next_obs.status))
+
+    def count_outcome(self, collided: int, departed: int) -> None:
+        """A step done: its collision and lane departure counted (the next frame is the next step)."""
         self.last_step, self._step = self._step, self._step + 1
-        n = next_obs.status
-        departed = int(n.out_of_lane and not n.collided)
-        self._episode["collisions"] += int(n.collided)
+        self._episode["collisions"] += collided
         self._episode["lane_departures"] += departed
-        self.manifest["collisions"] += int(n.collided)
+        self.manifest["collisions"] += collided
         self.manifest["unintended_lane_departures"] += departed
 
     def record(self, frame, label, status, strategy: str, executed, lateral_offset: float | None = None,
@@ -298,13 +318,13 @@ class DatasetRecorder(Observer):
         """Buffer one frame with its label; flushes every ``flush_seconds``. ``lateral_offset``
         overrides the status's (a side camera sees the road from a shifted place); ``step``
         the step number (another camera's frame of the same instant)."""
-        lat = status.lateral_offset if lateral_offset is None else lateral_offset
-        seed = self._episode["seed"]
-        self.buffer.add(frame, label, (
-            self._episode["episode"], -1 if seed is None else seed, self._step if step is None else step, status.time,
-            STRATEGIES.index(strategy), status.speed, np.nan if lat is None else lat,
-            np.nan if status.heading_error is None else status.heading_error,
-            -1 if status.lane_index is None else status.lane_index, executed.steering, executed.throttle))
+        row = meta_row(self._episode["episode"], self._episode["seed"], self._step if step is None else step,
+                       status, strategy, executed, lateral_offset)
+        self.add(frame, (label.steering, label.throttle), row)
+
+    def add(self, frame, controls: tuple, row: tuple) -> None:
+        """Buffer a frame with its (steering, throttle) label and metadata row."""
+        self.buffer.add(frame, controls, row)
         if len(self.buffer) >= self.flush_every:
             self.flush()
 
@@ -326,9 +346,10 @@ class DatasetRecorder(Observer):
         if not len(self.buffer):
             return
         frames, controls, meta = self.buffer.take()
-        entry = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
+        chunk = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
+        entry = {k: chunk[k] for k in ("name", "frames")}
         self.manifest["shards"].append(entry)
-        self._chunks.append(entry)
+        self._chunks.append(chunk)
         count_frames(self.manifest, self._episode, meta)
         write_manifest(self.root, self.manifest)
         if sum(c["frames"] for c in self._chunks) >= self.shard_frames:
