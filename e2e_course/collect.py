@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from .env import STEERING_RANGE
 from .loop import Observer, run_episode
 from .presets import CONDITIONS, DEFAULT_VIEW, get_preset
 from .recorder import DatasetRecorder
+from .recorder_process import ProcessRecorder
 
 
 class ProgressBar(Observer):
@@ -85,7 +87,7 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
             episode_seconds: float | None = None, progress: bool = True, flush_seconds: float = 1.0,
             side_cameras: float | None = None, workers: int = 1, seed_stride: int = 1,
             frame_encoding: str | None = None, backend=None, conditions=None,
-            render_process: bool = False) -> CollectResult:
+            render_process: bool | None = None) -> CollectResult:
     """Drive the scripted expert until ``out`` holds ``frames`` frames (resuming what is there).
 
     Episodes start on seeds ``seed, seed + seed_stride, ...`` (after the seeds already in
@@ -96,9 +98,11 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     processes (:func:`collect_parallel`). ``frame_encoding="png"`` stores each frame as a PNG
     (lossless, several times smaller; see ``bench/storage.py``). ``conditions``: names of
     :data:`~e2e_course.presets.CONDITIONS` cycled per episode (default: the preset's
-    ``collect_conditions``); ``scenario`` settings override theirs. ``render_process=True`` draws the
-    dashcam frames in a second process while the simulator steps on (the same frames; POSIX;
-    ``bench/collect.py`` measures what it gains, which is little so far: off by default).
+    ``collect_conditions``); ``scenario`` settings override theirs. ``render_process``: draw the
+    dashcam frames and write the dataset in a second process while the simulator steps on
+    (:mod:`~e2e_course.recorder_process`; the same dataset, 1.2x faster in ``bench/collect.py``);
+    default (None): where it can, i.e. on Linux and macOS with one simulator process and no
+    ``backend`` given; False: in the simulator's process.
     """
     p = get_preset(preset)
     frames = int(frames if frames is not None else p.collect_frames)
@@ -113,15 +117,17 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
                                 episode_seconds, progress, side_cameras, frame_encoding, conditions,
                                 render_process)
     mix = parse_mix(mix)
+    if render_process is None:
+        render_process = os.name == "posix" and backend is None
     worlds = ConditionBackends({"vehicles_count": p.vehicles_count}, scenario or {}, conditions, view,
                                side_cameras, backend, "process" if render_process and view == "dashcam" else True)
     scenario = {"vehicles_count": p.vehicles_count, **(scenario or {})}
     backend = worlds.backend(0)
-    recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
-                               extra={"label_mode": label_mode, "view": view, "scenario": scenario,
-                                      "conditions": worlds.configs, "mix": mix, "driver": "expert",
-                                      "side_cameras_m": side_cameras},
-                               frame_encoding=frame_encoding)
+    recorder = (ProcessRecorder if render_process else DatasetRecorder)(
+        out, backend.frame_shape, backend.name, backend.fps, flush_seconds=flush_seconds,
+        extra={"label_mode": label_mode, "view": view, "scenario": scenario, "conditions": worlds.configs,
+               "mix": mix, "driver": "expert", "side_cameras_m": side_cameras},
+        frame_encoding=frame_encoding)
     observers = [recorder, SideCameraRecorder(recorder)] if side_cameras else [recorder]
     before = recorder.frames_recorded
     seeds = recorder.manifest["seeds"]
@@ -205,7 +211,7 @@ def is_parts_dataset(out) -> bool:
 
 def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, label_mode: str, view: str, scenario,
                      episode_seconds, progress: bool, side_cameras, frame_encoding=None,
-                     conditions=None, render_process: bool = False) -> CollectResult:
+                     conditions=None, render_process: bool | None = None) -> CollectResult:
     """N simulator processes record one dataset: worker ``k`` writes ``out/workers/wk`` (its own shards
     and manifest, so an interrupted worker loses at most its last second) on seeds ``seed + k``,
     ``seed + k + N``, ...; ``out/manifest.json`` lists the workers' folders, and every reader
@@ -217,7 +223,8 @@ def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, lab
     shares = [frames // workers + (1 if k < frames % workers else 0) for k in range(workers)]
     kw = dict(mix=mix, preset=preset, label_mode=label_mode, view=view, scenario=scenario,
               episode_seconds=episode_seconds, progress=False, side_cameras=side_cameras, seed_stride=workers,
-              frame_encoding=frame_encoding, conditions=conditions, render_process=render_process)
+              frame_encoding=frame_encoding, conditions=conditions,
+              render_process=bool(render_process))     # the simulators keep the cores busy: in place unless asked
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         jobs = [pool.submit(collect, root / part, shares[k], seed + k, **kw) for k, part in enumerate(parts)]
         _watch(jobs, root, parts, frames, progress)

@@ -13,7 +13,7 @@ LAYERS = {
     2: ["dataset", "preprocess", "augment", "balance", "data", "weights", "checkpoint", "features"],
     3: ["backends", "drivers", "gta"],
     4: ["loop"],
-    5: ["recorder", "collect", "record_human", "train", "evaluate", "benchmark", "diagnose", "explain", "saliency",
+    5: ["recorder", "recorder_process", "collect", "record_human", "train", "evaluate", "benchmark", "diagnose", "explain", "saliency",
         "video", "figures", "report", "learning_curve", "iterate", "pipeline"],
     6: ["notebook", "exercises", "cli", "commands", "__init__", "__main__"],
 }

@@ -151,4 +151,4 @@ def test_outside_posix_the_render_process_is_refused_with_the_reason(monkeypatch
     from e2e_course import render_process
     monkeypatch.setattr(render_process.os, "name", "nt")
     with pytest.raises(RenderProcessError, match="needs Linux or macOS"):
-        render_process.RenderProcess((88, 200, 3))
+        render_process.RenderProcess()

@@ -24,6 +24,9 @@ def add_arguments(p) -> None:
                    help="road and traffic conditions cycled per episode, comma-separated, from: "
                         "course, dense traffic, tight curves (default: the preset's collect_conditions; "
                         "--scenario-config settings override theirs)")
+    p.add_argument("--no-render-process", action="store_true",
+                   help="draw and write the frames in the simulator's process (default on Linux and macOS "
+                        "with one worker: a second process draws and writes them while the simulator steps on)")
     add_view(p)
     add_preset(p)
     add_scenario(p)
@@ -36,7 +39,8 @@ def run(args) -> int:
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
                 side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions,
-                frame_encoding=args.frame_encoding, progress=not args.no_progress)
+                frame_encoding=args.frame_encoding, progress=not args.no_progress,
+                render_process=False if args.no_render_process else None)
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")
     return 0
