@@ -1,28 +1,32 @@
 """Collection speed, side by side in one run (notebook 00 quotes it).
 
-    nice python bench/collect.py [--steps 300] [--rounds 4] [--vehicles 20] [--view dashcam] [--workers 2]
+    nice python bench/collect.py [--steps 900] [--rounds 3] [--vehicles 20] [--view dashcam] [--workers 2]
 
-On the course scenario, same config for all four:
+Every row drives the same drive: the scripted expert's first ``--steps`` steps (900: one
+laptop-preset episode, 60 s on the curved course) from one seed, found once before timing.
+Its mix is lane centre and recovery only, because the braking strategy adds cars, which a
+replay of the actions cannot repeat; so every row steps through the same states (checked:
+the ego ends where the expert's drive ended).
 
-1. bare: highway-env stepping alone with a constant action (for the top-down views also its
-   pygame render, which those frames are made from; the dashcam does not need it);
+1. bare: highway-env stepping alone, replaying the drive's simulator actions (for the top-down
+   views also its pygame render, which those frames are made from; the dashcam does not need it);
 2. backend: ``HighwayBackend.step`` = the same plus driving status and the camera frame
-   (the dashcam renderer, or the top-down rotation and resize), constant controls;
-3. expert: the closed loop, ``run_episode`` with the scripted expert, nothing written (its
-   braking strategy adds cars ahead, so traffic differs a little from the constant action);
+   (the dashcam renderer, or the top-down rotation and resize), replaying the drive's controls;
+3. expert: the closed loop, ``run_episode`` with the expert, nothing written;
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
-   fsync, compaction at the end, all timed). As in 1 and 2, the reset is not timed;
-5. (dashcam view) recorded, with the frames drawn in a render process while the simulator steps
-   on (``collect(render_process=True)``); its CPU column counts both processes.
+   fsync, compaction at the end, all timed: the recorder's last write is waited for);
+5. (dashcam view) recorded as ``collect(render_process=True)`` records: the frames drawn and the
+   recorder writing in a render process while the simulator steps on (``ProcessRecorder``);
+   its CPU column counts both processes.
 
-Every run starts from the same seed on the lead-in straight. Rounds alternate the four (order
-reversed every other round) so that a busy machine affects each alike; the table shows medians
-of wall-clock and of CPU-time rates. Target: recorded >= 0.9 x bare.
+The reset is not timed. Rounds alternate the rows (order reversed every other round) so that a
+busy machine affects each alike; the table shows medians of wall-clock and of CPU-time rates.
+Target: recorded >= 0.9 x bare.
 
 ``--workers N`` then times ``collect`` of the same number of frames with 1 and with N simulator
 processes (same run, alternating), and projects the paper preset's 85,000 frames on 8 cores.
-``--collect-render-process`` times a whole laptop ``collect`` (its three conditions) of
-``--frames`` frames drawn in place and in a render process, alternating.
+``--collect-render-process`` times a whole laptop ``collect`` (its three conditions, resets and
+episode ends included) of ``--frames`` frames recorded in place and in a render process, alternating.
 """
 from __future__ import annotations
 
@@ -41,6 +45,7 @@ from e2e_course.dataset import open_dataset
 from e2e_course.drivers.expert import ExpertDriver
 from e2e_course.loop import Observer, run_episode
 from e2e_course.recorder import DatasetRecorder
+from e2e_course.recorder_process import ProcessRecorder
 
 PAPER_FRAMES = 85_000
 CONSTANT = Controls(0.0, 20.0)
@@ -75,31 +80,72 @@ class Clock:
         self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
 
 
-def bare(backend: HighwayBackend, steps: int, seed: int, render: bool | None = None) -> tuple[float, float]:
-    """highway-env stepping alone; ``render``: also its own pygame top-down render (default: only
-    for the top-down views, whose frames are made from it)."""
-    task = backend.task
-    backend.reset(seed=seed)
-    action = task._sim_action(backend.action_for(CONSTANT))
+MIX = {"lane_center": 60.0, "recovery": 40.0, "braking": 0.0}
+
+
+def expert(seed: int) -> ExpertDriver:
+    return ExpertDriver(mix=MIX, seed=seed)
+
+
+class Drive:
+    """The expert's first ``steps`` steps from ``seed``: its controls, the simulator actions they
+    became, and where the ego ended (found once, untimed; every row repeats it)."""
+
+    def __init__(self, backend: HighwayBackend, steps: int, seed: int):
+        self.steps, self.seed, self.controls, self.actions = steps, seed, [], []
+        sim, step = backend.task.sim, backend.task.sim.step
+        sim.step = lambda action: (self.actions.append(action), step(action))[1]
+        try:
+            run_episode(backend, expert(seed), [Controls_(self.controls)], seed=seed, max_steps=steps,
+                        on_failure="ignore")
+        finally:
+            del sim.step
+        self.end = backend.task.sim.vehicle.position.copy()
+
+    def check(self, backend: HighwayBackend, what: str) -> None:
+        """The row drove the drive: its ego ended where the expert's did."""
+        gap = float(((backend.task.sim.vehicle.position - self.end) ** 2).sum() ** 0.5)
+        if gap > 1e-6:
+            raise SystemExit(f"{what}: the replay left the drive (ended {gap:.2f} m from it); the rows would "
+                             "not compare the same states")
+
+
+class Controls_(Observer):
+    """Notes the controls the driver sent each step."""
+
+    def __init__(self, out: list):
+        self.out = out
+
+    def step(self, obs, decision, next_obs):
+        self.out.append(decision.controls)
+
+
+def bare(backend: HighwayBackend, drive: Drive, render: bool | None = None) -> tuple[float, float]:
+    """highway-env stepping alone, replaying the drive's actions; ``render``: also its own pygame
+    top-down render (default: only for the top-down views, whose frames are made from it)."""
+    sim = backend.task.sim
+    backend.reset(seed=drive.seed)
     render = backend.view != "dashcam" if render is None else render
     with Clock() as c:
-        for _ in range(steps):
-            task.sim.step(action)
+        for action in drive.actions:
+            sim.step(action)
             if render:
-                task.sim.render()
-    return steps / c.wall, steps / c.cpu
+                sim.render()
+    drive.check(backend, "bare")
+    return drive.steps / c.wall, drive.steps / c.cpu
 
 
-def bare_rendered(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
-    return bare(backend, steps, seed, render=True)
+def bare_rendered(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
+    return bare(backend, drive, render=True)
 
 
-def with_camera(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
-    backend.reset(seed=seed)
+def with_camera(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
+    backend.reset(seed=drive.seed)
     with Clock() as c:
-        for _ in range(steps):
-            backend.step(CONSTANT)
-    return steps / c.wall, steps / c.cpu
+        for controls in drive.controls:
+            backend.step(controls)
+    drive.check(backend, "backend")
+    return drive.steps / c.wall, drive.steps / c.cpu
 
 
 class EpisodeClock(Observer):
@@ -116,25 +162,28 @@ class EpisodeClock(Observer):
         self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
 
 
-def expert_loop(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float]:
+def expert_loop(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
     """The closed loop with the expert and no recorder: separates driving from writing."""
     c = EpisodeClock()
-    run_episode(backend, ExpertDriver(seed=seed), [c], seed=seed, max_steps=steps, on_failure="ignore")
-    return steps / c.wall, steps / c.cpu
+    run_episode(backend, expert(drive.seed), [c], seed=drive.seed, max_steps=drive.steps, on_failure="ignore")
+    drive.check(backend, "expert")
+    return drive.steps / c.wall, drive.steps / c.cpu
 
 
-def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, float, int, int]:
-    """(frames/s wall, frames/s CPU, frames, bytes on disk); timed: the episode (its reset
-    included) and the final write."""
+def recorded(backend: HighwayBackend, drive: Drive, recorder=DatasetRecorder) -> tuple[float, float, int, int]:
+    """(frames/s wall, frames/s CPU, frames, bytes on disk); timed: the episode and the
+    recorder's last write (``close``)."""
     out = Path(tempfile.mkdtemp(prefix="e2e-bench-collect-"))
     try:
-        rec = DatasetRecorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
+        rec = recorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
         pids = render_pids(backend)
         c = EpisodeClock(pids)   # after the recorder, so its episode-end compaction is timed too
-        run_episode(backend, ExpertDriver(seed=seed), [rec, c], seed=seed, max_steps=steps, on_failure="ignore")
+        run_episode(backend, expert(drive.seed), [rec, c], seed=drive.seed, max_steps=drive.steps,
+                    on_failure="ignore")
         with Clock(pids) as tail:
             rec.close()
         c.wall, c.cpu = c.wall + tail.wall, c.cpu + tail.cpu
+        drive.check(backend, recorder.__name__)
         n = rec.frames_recorded
         frames = len(open_dataset(out / "ds"))
         size = sum(p.stat().st_size for p in (out / "ds").rglob("*") if p.is_file())
@@ -143,10 +192,15 @@ def recorded(backend: HighwayBackend, steps: int, seed: int) -> tuple[float, flo
         shutil.rmtree(out, ignore_errors=True)
 
 
+def recorded_in_render_process(backend: HighwayBackend, drive: Drive) -> tuple[float, float, int, int]:
+    """``recorded`` as ``collect(render_process=True)`` does it: frames drawn and written there."""
+    return recorded(backend, drive, ProcessRecorder)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=300, help="steps per run (15 per simulated second)")
-    ap.add_argument("--rounds", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=900, help="steps per run (15 per simulated second)")
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
     ap.add_argument("--view", default="dashcam", choices=["dashcam", "heading", "world"])
     ap.add_argument("--seed", type=int, default=0)
@@ -157,25 +211,25 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*share an object.*")   # gymnasium's checker, about info dicts
 
-    # the lead-in straight, lane 1: at 25 m/s the constant action stays on the road for > 20 s
-    scenario = {"vehicles_count": args.vehicles, "start_station": 150.0, "initial_lane_id": 1}
+    scenario = {"vehicles_count": args.vehicles, "initial_lane_id": 1}
     backend = HighwayBackend(scenario=scenario, view=args.view)
+    drive = Drive(backend, args.steps, args.seed)
     modes = {"bare": bare, "backend": with_camera, "expert": expert_loop, "recorded": recorded}
     backends = dict.fromkeys(modes, backend)
     if args.view == "dashcam":
         modes["rendered"], backends["rendered"] = bare_rendered, backend
-        modes["pipelined"] = recorded
+        modes["pipelined"] = recorded_in_render_process
         backends["pipelined"] = HighwayBackend(scenario=scenario, view=args.view, render="process")
-        modes["pipelined"](backends["pipelined"], 20, args.seed)      # start the render process, untimed
+        modes["pipelined"](backends["pipelined"], Drive(backend, 20, args.seed))   # start the render process, untimed
     wall = {k: [] for k in modes}
     cpu = {k: [] for k in modes}
     sizes = []
-    print(f"course scenario, {args.vehicles} vehicles, view={args.view}, {args.steps} steps per run, "
-          f"{args.rounds} rounds alternating {', '.join(modes)}")
+    print(f"course scenario, {args.vehicles} vehicles, view={args.view}, the expert's first {args.steps} steps "
+          f"from seed {args.seed} in every run, {args.rounds} rounds alternating {', '.join(modes)}")
     for r in range(args.rounds):
         order = list(modes) if r % 2 == 0 else list(modes)[::-1]
         for k in order:
-            result = modes[k](backends[k], args.steps, args.seed)
+            result = modes[k](backends[k], drive)
             wall[k].append(result[0])
             cpu[k].append(result[1])
             if k == "recorded":
@@ -190,29 +244,31 @@ def main(argv=None) -> None:
     h, wd, ch = backend.frame_shape
     print()
     print("medians; wall = steps / elapsed s, CPU = steps / CPU s of this process")
-    print(f"| {'what':46s} | {'wall /s':>8s} | {'x bare':>6s} | {'CPU /s':>8s} | {'x bare':>6s} |")
-    print(f"| {'-' * 46} | {'-' * 7}: | {'-' * 5}: | {'-' * 7}: | {'-' * 5}: |")
+    print(f"| {'what':48s} | {'wall /s':>8s} | {'x bare':>6s} | {'CPU /s':>8s} | {'x bare':>6s} |")
+    print(f"| {'-' * 48} | {'-' * 7}: | {'-' * 5}: | {'-' * 7}: | {'-' * 5}: |")
     rows = [("bare highway-env: step" + (" + render" if args.view != "dashcam" else ""), "bare"),
             (f"backend: + status + {args.view} frame", "backend"),
             ("loop: + expert (run_episode, nothing written)", "expert"),
-            ("recorded: + DatasetRecorder to disk", "recorded")]
+            ("recorded in place: + DatasetRecorder to disk", "recorded")]
     if "rendered" in modes:
-        rows.insert(4, ("recorded, frames drawn in a render process", "pipelined"))
+        rows.insert(4, ("recorded as collect does: in a render process", "pipelined"))
         rows.append(("bare highway-env: step + its top-down render", "rendered"))
     for label, k in rows:
-        print(f"| {label:46s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")
+        print(f"| {label:48s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")
     print()
+    names = {"recorded": "recorded in place", "pipelined": "recorded in a render process (collect's default)"}
     for k in ("recorded", "pipelined") if "pipelined" in modes else ("recorded",):
         ratio = w[k] / w["bare"]
-        print(f"{k} / bare (wall) = {ratio:.2f}, (CPU) = {c[k] / c['bare']:.2f}; "
+        print(f"{names[k]} / bare (wall) = {ratio:.2f}, (CPU) = {c[k] / c['bare']:.2f}; "
               f"target >= 0.9: {'met' if ratio >= 0.9 else 'NOT met'}")
     if "rendered" in modes:
         print(f"recorded dashcam / bare highway-env with its own render (the cheapest way it makes any frame): "
               f"wall {w['recorded'] / w['rendered']:.2f}, CPU {c['recorded'] / c['rendered']:.2f}")
     print(f"bytes per frame on disk: {per_frame:,.0f} (frame {h}x{wd}x{ch} = {h * wd * ch:,} bytes + labels, "
           "metadata, .npy headers, manifest)")
+    best = "pipelined" if "pipelined" in w else "recorded"
     print(f"projected {PAPER_FRAMES:,} frames: {per_frame * PAPER_FRAMES / 1e9:.2f} GB on disk, "
-          f"about {PAPER_FRAMES / w['recorded'] / 60:.0f} min to record at {w['recorded']:.0f} frames/s")
+          f"about {PAPER_FRAMES / w[best] / 60:.0f} min to record at {w[best]:.0f} frames/s")
     if args.workers > 1:
         compare_workers(args)
     if args.collect_render_process:
@@ -257,8 +313,8 @@ def compare_render_process(args) -> None:
     inline, process = statistics.median(rates[False]), statistics.median(rates[True])
     print()
     print(f"collect() of {args.frames} frames, laptop conditions, one simulator process:")
-    print(f"| frames drawn | frames/s | x in place |\n|---|---:|---:|\n| in place | {inline:.1f} | 1.00 |\n"
-          f"| in a render process | {process:.1f} | {process / inline:.2f} |")
+    print(f"| frames drawn and written | frames/s | x in place |\n|---|---:|---:|\n| in place | {inline:.1f} | 1.00 |\n"
+          f"| in a render process (collect's default) | {process:.1f} | {process / inline:.2f} |")
 
 
 if __name__ == "__main__":
