@@ -163,3 +163,16 @@ def record_wavy(root, episodes=6, steps=20):
         run_episode(PatternBackend(), WavyDriver(), [rec], seed=ep, episode=ep, max_steps=steps)
     rec.close()
     return root
+
+
+def wait_until_gone(pid: int, what: str = "process", tries: int = 100) -> None:
+    """Wait (up to ``tries`` tenths of a second) for process ``pid`` to end; fail naming ``what``."""
+    import time
+    for _ in range(tries):
+        try:
+            if "zombie" in open(f"/proc/{pid}/status").read().lower():
+                return
+        except FileNotFoundError:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"{what} {pid} still running")

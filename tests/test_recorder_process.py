@@ -1,6 +1,5 @@
 """Recording in the render process: the same dataset, resumed, its errors raised, nothing lost when the simulator dies."""
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -17,6 +16,7 @@ from e2e_course.loop import run_episode
 from e2e_course.recorder import DatasetRecorder
 from e2e_course.recorder_process import ProcessRecorder
 from e2e_course.render_process import RenderProcessError
+from fakes import wait_until_gone
 
 QUICK = dict(preset="quick", episode_seconds=4, progress=False)
 
@@ -92,8 +92,7 @@ def test_what_was_sent_is_written_when_the_simulators_process_dies(tmp_path):
         """))
     run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 3, run.stderr
-    child = int(run.stdout.split("CHILD")[1])
-    _wait_gone(child)
+    wait_until_gone(int(run.stdout.split("CHILD")[1]), "render process (its simulator died)")
     ds = open_dataset(tmp_path / "ds")
     assert len(ds) == 100 and ds.meta["step"].tolist() == list(range(100))
     assert not (tmp_path / "ds" / ".writer.lock").exists()
@@ -121,19 +120,6 @@ def test_the_render_process_leaves_ctrl_c_to_the_simulators_process():
         assert int(ignored.split()[1], 16) & (1 << (2 - 1))         # SIGINT is signal 2
     finally:
         backend.close()
-
-
-def _wait_gone(pid: int) -> None:
-    import time
-    for _ in range(100):
-        try:
-            if "zombie" in open(f"/proc/{pid}/status").read().lower():
-                return
-        except FileNotFoundError:
-            return
-        time.sleep(0.1)
-    os.kill(pid, 9)
-    raise AssertionError(f"render process {pid} still running after its simulator died")
 
 
 def test_collect_records_in_the_render_process_unless_told_not_to(tmp_path, monkeypatch):

@@ -3,7 +3,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from e2e_course.dataset import open_dataset
 from e2e_course.drivers.expert import ExpertDriver
 from e2e_course.loop import Observer, run_episode
 from e2e_course.render_process import PendingFrame, RenderProcessError
+from fakes import wait_until_gone
 
 SCENE = {"vehicles_count": 25, "cut_in_rate": 6.0, "lighting": "dusk", "shadows": 0.5}
 
@@ -112,16 +112,7 @@ def test_a_render_process_leaves_quietly_when_its_simulator_exits_without_closin
                       "print('CHILD', b.task.view.process.process.pid)\n")
     run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0 and run.stderr == ""
-    child = int(run.stdout.split("CHILD")[1])
-    for _ in range(50):                         # it sees the socket close and ends
-        try:
-            if "zombie" in open(f"/proc/{child}/status").read().lower():
-                break
-        except FileNotFoundError:
-            break
-        time.sleep(0.1)
-    else:
-        raise AssertionError(f"render process {child} still running after its simulator exited")
+    wait_until_gone(int(run.stdout.split("CHILD")[1]), "render process (its simulator exited)")   # it sees the socket close
 
 
 def test_two_simulators_share_one_render_process_and_each_gets_its_own_frames():
