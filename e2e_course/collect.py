@@ -100,7 +100,8 @@ def collect(out, frames: int | None = None, seed: int = 0, mix=None, preset: str
     :data:`~e2e_course.presets.CONDITIONS` cycled per episode (default: the preset's
     ``collect_conditions``); ``scenario`` settings override theirs. ``render_process``: draw the
     dashcam frames and write the dataset in a second process while the simulator steps on
-    (:mod:`~e2e_course.recorder_process`; the same dataset, 1.2x faster in ``bench/collect.py``);
+    (:mod:`~e2e_course.recorder_process`; the same dataset; ``bench/collect.py``: 0.93x of bare
+    highway-env stepping against 0.74x in place);
     default (None): where it can, i.e. on Linux and macOS with one simulator process and no
     ``backend`` given; False: in the simulator's process.
     """

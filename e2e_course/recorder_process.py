@@ -9,7 +9,7 @@ fsync, manifest, compaction) happen beside the simulation. The dataset, its comm
 and its resume are the recorder's own, so they are the same as recording in place. If the
 simulator's process dies, the render process sees its socket close and still writes what it
 was sent; an error in the render process (a full disk) is raised in the simulator's process
-at its next step.
+a few steps later (``RenderProcess.CHECK_EVERY`` requests at most).
 """
 from __future__ import annotations
 

@@ -245,15 +245,17 @@ class RenderProcess:
     """A render process (:class:`Server`) and the simulator's side of its socket.
 
     Requests are sent without waiting; only calls (fetching a frame, opening and closing a
-    recorder) wait for their answer, so neither side can block the other. An error in the
-    render process comes back as the next message and is raised at the next request. It is a
+    recorder) wait for their answer, so the two sides never wait on each other at once (a full
+    socket only holds the simulator to the render process's pace). An error in the
+    render process is the only thing it sends unasked; it is raised within ``CHECK_EVERY``
+    requests (and the render process ends). It is a
     plain ``python -m e2e_course.render_process`` child on one end of a socket pair, not a
     multiprocessing child, so a user's script is never imported again in it."""
 
     def __init__(self):
         if os.name != "posix":
             raise RenderProcessError("render_process=True needs Linux or macOS (a socket pair handed to the child); "
-                                     "here collect must draw the frames in place (its default, render_process=False)")
+                                     "here collect draws and writes the frames in place (its default here)")
         ours, theirs = socket.socketpair()
         here = str(Path(__file__).resolve().parents[1])        # the child imports this very package
         path = os.pathsep.join([here, *filter(None, [os.environ.get("PYTHONPATH")])])
