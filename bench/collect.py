@@ -96,7 +96,7 @@ class Drive:
         sim, step = backend.task.sim, backend.task.sim.step
         sim.step = lambda action: (self.actions.append(action), step(action))[1]
         try:
-            run_episode(backend, expert(seed), [Controls_(self.controls)], seed=seed, max_steps=steps,
+            run_episode(backend, expert(seed), [ControlsLog(self.controls)], seed=seed, max_steps=steps,
                         on_failure="ignore")
         finally:
             del sim.step
@@ -110,7 +110,7 @@ class Drive:
                              "not compare the same states")
 
 
-class Controls_(Observer):
+class ControlsLog(Observer):
     """Notes the controls the driver sent each step."""
 
     def __init__(self, out: list):
