@@ -47,13 +47,9 @@ class ProcessRecorder(Observer):
             raise
         self.episode_tags: dict = {}       # noted in each new episode's record (collect: its condition)
         self._frames = self.manifest["counts"]["frames"]
-        self._episodes = [e["episode"] for e in self.manifest["episodes"]]
+        self.next_episode = max((e["episode"] for e in self.manifest["episodes"]), default=-1) + 1
         self._episode, self._seed, self._step, self.last_step = 0, None, 0, 0
         self._open = True
-
-    @property
-    def next_episode(self) -> int:
-        return max(self._episodes) + 1 if self._episodes else 0
 
     @property
     def frames_recorded(self) -> int:
@@ -63,7 +59,7 @@ class ProcessRecorder(Observer):
         if obs.frame.shape != self.frame_shape:
             raise DatasetError(f"backend frame {obs.frame.shape} does not match recorder {self.frame_shape}")
         self._episode, self._seed, self._step = int(summary.episode), summary.seed, 0
-        self._episodes.append(self._episode)
+        self.next_episode = max(self.next_episode, self._episode + 1)
         self.process.send("start episode", self.rid, self._episode, self._seed, dict(self.episode_tags))
 
     def step(self, obs, decision, next_obs) -> None:
