@@ -1,7 +1,7 @@
 """Frozen-backbone speed on CPU, side by side in one run (notebook 03: transfer learning).
 
-For EfficientNet-Lite0's conv stack (stem + 16 MBConv blocks, :mod:`e2e_course.backbones`)
-and VGG-19's 16 convolutions (:func:`e2e_course.models.vgg19_features`, torchvision's layout)
+For EfficientNet-Lite0's conv stack (stem + 16 MBConv blocks, :mod:`e2e_course.learn.backbones`)
+and VGG-19's 16 convolutions (:func:`e2e_course.learn.models.vgg19_features`, torchvision's layout)
 at the course's 66x200 input, in inference mode:
 
 * feature-extraction throughput, images/s, one forward of a batch of 32 per round;
@@ -25,8 +25,8 @@ import time
 import numpy as np
 import torch
 
-from e2e_course import backbones
-from e2e_course.models import vgg19_features
+from e2e_course.learn import backbones
+from e2e_course.learn.models import vgg19_features
 
 INPUT = (3, 66, 200)
 

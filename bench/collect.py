@@ -39,13 +39,13 @@ import time
 import warnings
 from pathlib import Path
 
-from e2e_course.backends.highway import HighwayBackend
+from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
-from e2e_course.dataset import open_dataset
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import Observer, run_episode
-from e2e_course.recorder import DatasetRecorder
-from e2e_course.recorder_process import ProcessRecorder
+from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import Observer, run_episode
+from e2e_course.record.recorder import DatasetRecorder
+from e2e_course.record.recorder_process import ProcessRecorder
 
 PAPER_FRAMES = 85_000
 CONSTANT = Controls(0.0, 20.0)
@@ -278,7 +278,7 @@ def main(argv=None) -> None:
 def compare_workers(args) -> None:
     """collect() of the same frames with 1 and with N processes, alternating, medians of 2 rounds."""
 
-    from e2e_course.collect import collect
+    from e2e_course.record.collect import collect
     rates = {1: [], args.workers: []}
     for r in range(2):
         for n in ((1, args.workers) if r % 2 == 0 else (args.workers, 1)):
@@ -301,7 +301,7 @@ def compare_workers(args) -> None:
 
 def compare_render_process(args) -> None:
     """Whole laptop collect() runs, frames drawn in place against in a render process, 2 rounds alternating."""
-    from e2e_course.collect import collect
+    from e2e_course.record.collect import collect
     rates = {False: [], True: []}
     for r in range(2):
         for mode in ((False, True) if r % 2 == 0 else (True, False)):

@@ -3,7 +3,7 @@
     python bench/data.py [--data datasets/sample] [--frames 2000] [--batches 20] [--workers 0]
 
 Pipeline = read from the memory-mapped shards + augment (flip, darken) + preprocess + batch,
-through :func:`e2e_course.data.make_loader`. Training = PilotNet forward + backward + Adam
+through :func:`e2e_course.data.loader.make_loader`. Training = PilotNet forward + backward + Adam
 step on batches of the same size. Also preprocess latency per frame (p50, p95).
 Target: the pipeline at least 5x faster than training, so training is never input-bound.
 """
@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from e2e_course.augment import Augmenter
-from e2e_course.balance import balance_dataset
-from e2e_course.data import make_loader
-from e2e_course.dataset import open_dataset
-from e2e_course.preprocess import config_for_dataset, preprocess
+from e2e_course.data.augment import Augmenter
+from e2e_course.data.balance import balance_dataset
+from e2e_course.data.loader import make_loader
+from e2e_course.data.dataset import open_dataset
+from e2e_course.data.preprocess import config_for_dataset, preprocess
 
 try:
-    from e2e_course.models import PilotNet
+    from e2e_course.learn.models import PilotNet
 except ImportError:        # models.py not there yet: the same shape inline
     from torch import nn
 
@@ -39,11 +39,11 @@ except ImportError:        # models.py not there yet: the same shape inline
 
 def synthetic_dataset(root: Path, frames: int):
     """Random-pixel highway-shaped frames written with the real recorder."""
-    from e2e_course.backends.base import DrivingStatus, Observation
+    from e2e_course.drive.backends.base import DrivingStatus, Observation
     from e2e_course.controls import Controls
-    from e2e_course.drivers.base import DriverOutput
-    from e2e_course.loop import EpisodeSummary
-    from e2e_course.recorder import DatasetRecorder
+    from e2e_course.drive.drivers.base import DriverOutput
+    from e2e_course.drive.loop import EpisodeSummary
+    from e2e_course.record.recorder import DatasetRecorder
 
     rng = np.random.default_rng(0)
     rec = DatasetRecorder(root, (66, 232, 3), "highway", fps=15.0, flush_seconds=60)

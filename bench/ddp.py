@@ -21,7 +21,7 @@ from pathlib import Path
 def child(data: str, out: str, epochs: int) -> None:
     import torch
 
-    from e2e_course.train import train
+    from e2e_course.learn.train import train
     torch.set_num_threads(1)
     train(data, "pilotnet", out, preset="laptop", epochs=epochs, patience=epochs + 1, progress=False, log=None)
 

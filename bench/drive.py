@@ -4,7 +4,7 @@
 
 1. loop FPS: ``run_episode`` on the course scenario (same seed, same traffic) with the expert
    (physics + camera + a cheap driver: the reference), then PilotNet, EfficientNet-Lite0 and
-   VGG-19 through :class:`~e2e_course.drivers.model.ModelDriver` (pre-processing, forward, gain, cap);
+   VGG-19 through :class:`~e2e_course.drive.drivers.model.ModelDriver` (pre-processing, forward, gain, cap);
 2. model latency at batch 1: the forward pass alone on a pre-processed frame, and
    ``ModelDriver.act`` (pre-processing included), p50 / p95.
 
@@ -27,16 +27,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.checkpoint import make_meta, save_checkpoint
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.drivers.model import ModelDriver
-from e2e_course.figures import display_name
-from e2e_course.loop import run_episode
-from e2e_course.models import MODEL_KINDS, build_model, is_transfer
-from e2e_course.preprocess import preprocess
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.drivers.model import ModelDriver
+from e2e_course.report.figures import display_name
+from e2e_course.drive.loop import run_episode
+from e2e_course.learn.models import MODEL_KINDS, build_model, is_transfer
+from e2e_course.data.preprocess import preprocess
 from e2e_course.presets import EVAL_SEED_BASE
-from e2e_course.train import preprocess_for
+from e2e_course.learn.train import preprocess_for
 
 
 class _Frames:
@@ -48,7 +48,7 @@ class _Frames:
 
 def untrained_checkpoint(kind: str, folder: Path, frame_shape, view: str) -> Path:
     """A freshly initialised model saved like train() saves one (meta from make_meta)."""
-    from e2e_course.weights import load_backbone_weights, random_backbone
+    from e2e_course.learn.weights import load_backbone_weights, random_backbone
     torch.manual_seed(0)
     model = build_model(kind)
     info = None

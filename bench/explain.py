@@ -49,7 +49,7 @@ def forward(model, x):
 
 
 def cases(model, x, with_occlusion: bool) -> dict:
-    from e2e_course.explain import gradcam_layer, saliency
+    from e2e_course.explain.methods import gradcam_layer, saliency
     layer = gradcam_layer(model, x)
     timed = {"forward": lambda: forward(model, x),
              "VisualBackProp": lambda: saliency(model, x, "vbp"),
@@ -68,9 +68,9 @@ def seconds(fn) -> float:
 
 def untrained_pilotnet(folder: Path, frame_shape) -> Path:
     """A freshly initialised PilotNet saved like train() saves one."""
-    from e2e_course.checkpoint import make_meta, save_checkpoint
-    from e2e_course.models import PilotNet
-    from e2e_course.preprocess import default_config
+    from e2e_course.learn.checkpoint import make_meta, save_checkpoint
+    from e2e_course.learn.models import PilotNet
+    from e2e_course.data.preprocess import default_config
     torch.manual_seed(0)
     model = PilotNet()
     meta = make_meta(model, default_config(frame_shape, "dashcam").to_dict(), "untrained", 0, float("nan"),
@@ -80,12 +80,12 @@ def untrained_pilotnet(folder: Path, frame_shape) -> Path:
 
 def drive_loops(checkpoint, steps: int, rounds: int, vehicles: int = 20) -> None:
     """``e2e-course drive`` with and without its video and saliency overlay: loop FPS side by side."""
-    from e2e_course.backends.highway import HighwayBackend
-    from e2e_course.drivers.model import ModelDriver
-    from e2e_course.loop import run_episode
+    from e2e_course.drive.backends.highway import HighwayBackend
+    from e2e_course.drive.drivers.model import ModelDriver
+    from e2e_course.drive.loop import run_episode
     from e2e_course.presets import EVAL_SEED_BASE
-    from e2e_course.saliency import Explainer
-    from e2e_course.video import VideoObserver
+    from e2e_course.explain.maps import Explainer
+    from e2e_course.drive.video import VideoObserver
     backend = HighwayBackend(scenario={"vehicles_count": vehicles, "duration": 10_000}, view="dashcam")
     tmp = Path(tempfile.mkdtemp(prefix="e2e-bench-explain-"))
     driver = ModelDriver(checkpoint or untrained_pilotnet(tmp, backend.frame_shape), device="cpu")
@@ -117,7 +117,7 @@ def drive_loops(checkpoint, steps: int, rounds: int, vehicles: int = 20) -> None
 
 
 def main(argv=None) -> None:
-    from e2e_course.models import INPUT_SHAPE, PilotNet, VGG19Transfer
+    from e2e_course.learn.models import INPUT_SHAPE, PilotNet, VGG19Transfer
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--no-vgg-occlusion", action="store_true", help="leave out VGG-19 occlusion (~1 min a call)")

@@ -42,15 +42,15 @@ def main():
 
     import torch
 
-    from e2e_course.backends.gta import GTABackend
+    from e2e_course.drive.backends.gta import GTABackend
     from e2e_course.controls import Controls
-    from e2e_course.drivers.base import Driver, DriverOutput
+    from e2e_course.drive.drivers.base import Driver, DriverOutput
     from e2e_course.gta.capture import ScreenCapture
     from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
     from e2e_course.gta.xvfb import VirtualScreen, xvfb_path
-    from e2e_course.loop import run_episode
-    from e2e_course.models import PilotNet
-    from e2e_course.preprocess import default_config, preprocess
+    from e2e_course.drive.loop import run_episode
+    from e2e_course.learn.models import PilotNet
+    from e2e_course.data.preprocess import default_config, preprocess
 
     torch.set_num_threads(args.threads)
     if xvfb_path() is None:

@@ -14,7 +14,7 @@ import argparse
 
 
 def main() -> None:
-    from e2e_course.learning_curve import learning_curve
+    from e2e_course.learn.learning_curve import learning_curve
     from e2e_course.notebook import ensure_data, run_folder
     from e2e_course.presets import get_preset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

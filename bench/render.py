@@ -43,7 +43,7 @@ def make_course_env(seed: int):
     scenario module registers it, else built directly (the same simulator)."""
     if not os.environ.get("XDG_RUNTIME_DIR"):        # silences SDL's warning on a headless machine
         os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="bench-render-xdg-")
-    from e2e_course import scenario
+    from e2e_course.sim import road as scenario
     if hasattr(scenario, "register") and hasattr(scenario, "ENV_ID"):
         import gymnasium as gym
         scenario.register()
@@ -63,7 +63,7 @@ def timed(fn, frames: int) -> tuple[float, float]:
 
 
 def run(frames: int, rounds: int, seed: int) -> dict:
-    from e2e_course.dashcam import DashcamRenderer
+    from e2e_course.sim.dashcam import DashcamRenderer
     env = make_course_env(seed)
     sim = env.unwrapped
     dashcam = DashcamRenderer(seed=seed)

@@ -19,12 +19,13 @@ import argparse
 
 
 def main() -> None:
-    from e2e_course.benchmark import model_spec, run_suite
-    from e2e_course.collect import collect
+    from e2e_course.evaluation.benchmark import model_spec, run_suite
+    from e2e_course.record.collect import collect
     from e2e_course.notebook import run_folder
-    from e2e_course.pipeline import train_one
+    from e2e_course.learn.train import TrainConfig
+    from e2e_course.learn.train_one import train_one
     from e2e_course.presets import get_preset
-    from e2e_course.report import comparison_lines, suite_table
+    from e2e_course.report.run_report import comparison_lines, suite_table
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="laptop")
     ap.add_argument("--offset", type=float, default=None, help="metres (default: the preset's, else 1)")
@@ -43,7 +44,7 @@ def main() -> None:
     for side, cameras in (("without", 0), ("with", offset)):
         collect(data[side], frames=p.collect_steps * (3 if cameras else 1), seed=0, preset=p,
                 side_cameras=cameras, progress=False)
-    models = {k: train_one(data[k], "pilotnet", runs[k], p, 0, None, False, False, quiet) for k in data}
+    models = {k: train_one(data[k], runs[k], TrainConfig.from_preset(p, model="pilotnet"), progress=False, log=quiet) for k in data}
     suite = run_suite({k: model_spec(m["checkpoint"]) for k, m in models.items()}, a.levels, p, root,
                       workers=a.workers, progress=False, log=quiet)
     labels = {"without": "PilotNet, centre camera", "with": f"PilotNet, side cameras at {offset:g} m"}
@@ -57,7 +58,7 @@ def main() -> None:
 
 def pooled_line(suite: dict, labels: dict) -> str:
     """Autonomy per episode, paired over every (level, seed) of the suite."""
-    from e2e_course.stats import paired_difference
+    from e2e_course.evaluation.stats import paired_difference
     a, b = ([e["autonomy_percent"] for res in suite["levels"].values() for e in res["drivers"][k]["per_episode"]]
             for k in ("without", "with"))
     d = paired_difference(a, b, name_a=labels["without"], name_b=labels["with"], unit="%")

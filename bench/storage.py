@@ -21,9 +21,9 @@ import torch
 
 
 def pipeline_rate(data, batches: int) -> float:
-    from e2e_course.augment import Augmenter
-    from e2e_course.data import make_loader
-    from e2e_course.dataset import dataset_view, open_dataset
+    from e2e_course.data.augment import Augmenter
+    from e2e_course.data.loader import make_loader
+    from e2e_course.data.dataset import dataset_view, open_dataset
     ds = open_dataset(data)
     loader = make_loader(ds, augment=Augmenter.for_view(dataset_view(ds.manifest)), batch_size=128, seed=0)
     n, t0 = 0, time.perf_counter()
@@ -35,7 +35,7 @@ def pipeline_rate(data, batches: int) -> float:
 
 
 def training_rate(batch: int = 128, steps: int = 8) -> float:
-    from e2e_course.models import build_model
+    from e2e_course.learn.models import build_model
     m = build_model("pilotnet").train()
     opt = torch.optim.Adam(m.parameters())
     x, y = torch.randn(batch, 3, 66, 200), torch.randn(batch, 2)
@@ -50,7 +50,7 @@ def training_rate(batch: int = 128, steps: int = 8) -> float:
 
 
 def main() -> None:
-    from e2e_course.collect import collect
+    from e2e_course.record.collect import collect
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1500)
     ap.add_argument("--batches", type=int, default=10)

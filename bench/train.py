@@ -25,11 +25,11 @@ import torch
 
 
 def synthetic_dataset(root: Path, frames: int) -> Path:
-    from e2e_course.backends.base import DrivingStatus, Observation
+    from e2e_course.drive.backends.base import DrivingStatus, Observation
     from e2e_course.controls import Controls
-    from e2e_course.drivers.base import Driver, DriverOutput
-    from e2e_course.loop import run_episode
-    from e2e_course.recorder import DatasetRecorder
+    from e2e_course.drive.drivers.base import Driver, DriverOutput
+    from e2e_course.drive.loop import run_episode
+    from e2e_course.record.recorder import DatasetRecorder
 
     class Noise:
         name, frame_shape, fps = "highway", (66, 232, 3), 15.0
@@ -58,7 +58,7 @@ def synthetic_dataset(root: Path, frames: int) -> Path:
 
 
 def pilotnet_step_rate(device, batch=128, steps=10) -> float:
-    from e2e_course.models import build_model
+    from e2e_course.learn.models import build_model
     m = build_model("pilotnet").to(device).train()
     opt = torch.optim.Adam(m.parameters())
     x, y = torch.randn(batch, 3, 66, 200, device=device), torch.randn(batch, 2, device=device)
@@ -77,9 +77,9 @@ def pilotnet_step_rate(device, batch=128, steps=10) -> float:
 
 
 def main(argv=None) -> None:
-    from e2e_course.device import pick_device
-    from e2e_course.figures import display_name
-    from e2e_course.train import train
+    from e2e_course.learn.device import pick_device
+    from e2e_course.report.figures import display_name
+    from e2e_course.learn.train import train
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", help="dataset folder (default datasets/sample, else synthetic)")
     p.add_argument("--frames", type=int, help="cap on training frames (validation: a quarter); default all")

@@ -23,13 +23,13 @@ from pathlib import Path
 
 
 def run_view(view: str, preset, out: Path) -> dict:
-    from e2e_course.backends import make_backend
-    from e2e_course.collect import collect
-    from e2e_course.drivers.model import ModelDriver
-    from e2e_course.evaluate import evaluate, finite_json
+    from e2e_course.drive.backends import make_backend
+    from e2e_course.record.collect import collect
+    from e2e_course.drive.drivers.model import ModelDriver
+    from e2e_course.evaluation.metrics import evaluate, finite_json
     from e2e_course.files import atomic_write_json
     from e2e_course.presets import EVAL_SEED_BASE
-    from e2e_course.train import load_history, train
+    from e2e_course.learn.train import load_history, train
     done = out / view / "result.json"
     if done.is_file():
         return json.loads(done.read_text())
@@ -62,7 +62,7 @@ def reuse_dashcam(run: Path, side: Path) -> None:
 
 
 def table(results: list, preset) -> str:
-    from e2e_course.stats import autonomy_interval
+    from e2e_course.evaluation.stats import autonomy_interval
     head = ("| view | frames | best val MSE (epoch) | median TTF (s) | autonomy % [95 % CI] | collisions | "
             "departures | mean abs lateral (m) | loop FPS |")
     rows = [f"Preset {preset.name}: {preset.eval_episodes} held-out episodes of {preset.eval_seconds:g} s", "",

@@ -4,7 +4,7 @@ A course package after Jaladi et al., "End-To-End Training and Testing Gamificat
 Framework to Learn Human Highway Driving": collect (notebook 01), balance and augment (02),
 train PilotNet vs transfer models (03), drive closed-loop (04), the GTA V backend (05) and
 why the model steers (06). Importing the package registers the gymnasium env
-``e2e_course/Highway-v0`` (the course's task; see :mod:`e2e_course.env`) without importing
+``e2e_course/Highway-v0`` (the course's task; see :mod:`e2e_course.sim.env`) without importing
 highway-env or torch.
 """
 from ._version import __version__
@@ -16,7 +16,7 @@ from .presets import PRESETS, get_preset
 def _register_envs() -> None:
     import gymnasium
     if "e2e_course/Highway-v0" not in gymnasium.registry:
-        gymnasium.register(id="e2e_course/Highway-v0", entry_point="e2e_course.env:CourseEnv",
+        gymnasium.register(id="e2e_course/Highway-v0", entry_point="e2e_course.sim.env:CourseEnv",
                            max_episode_steps=None)
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import in_notebook
+from .plotting import in_notebook
 from .files import course_root, shown  # noqa: F401  (notebooks import shown from here)
 from .presets import get_preset
 
@@ -61,7 +61,7 @@ def run_folder(preset=None) -> Path:
 
 def ensure_data(preset=None, seed: int = 0) -> Path:
     """The run folder's expert dataset (``runs/<preset>/data``), recorded if missing (resumes a partial one)."""
-    from .collect import collect
+    from .record.collect import collect
     p = get_preset(preset)
     data = run_folder(p) / "data"
     collect(data, preset=p, seed=seed, progress=False)
@@ -70,9 +70,11 @@ def ensure_data(preset=None, seed: int = 0) -> Path:
 
 def ensure_model(kind: str, preset=None, seed: int = 0, allow_random_init: bool = False) -> Path:
     """``runs/<preset>/<kind>/best.pt``, trained on :func:`ensure_data` if missing (resumes a partial run)."""
-    from .pipeline import train_one
+    from .learn.train import TrainConfig
+    from .learn.train_one import train_one
     p = get_preset(preset)
     data = ensure_data(p, seed)
-    done = train_one(data, kind, run_folder(p) / kind, p, seed, None, allow_random_init, False, lambda m: None)
+    config = TrainConfig.from_preset(p, model=kind, seed=seed, allow_random_init=allow_random_init)
+    done = train_one(data, run_folder(p) / kind, config, progress=False, log=lambda m: None)
     return Path(done["checkpoint"])
 

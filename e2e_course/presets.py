@@ -22,7 +22,7 @@ INTERVENTION_COST_S = 6.0      # NVIDIA's autonomy metric: each intervention cos
 EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation never does
 TAKEOVER_SEED_BASE = 20_000    # seeds of drives whose takeovers are recorded (apart from both)
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
-DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.views)
+DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.sim.views)
 
 # -- the road and traffic the expert records in: collection cycles a preset's conditions per episode --
 CONDITIONS = {

@@ -3,7 +3,7 @@ import sys
 
 import torch
 
-from e2e_course.train import train
+from e2e_course.learn.train import train
 
 if __name__ == "__main__":
     data, out = sys.argv[1], sys.argv[2]

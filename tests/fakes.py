@@ -5,11 +5,11 @@ makes frames that a test can check or a network can learn from.
 """
 import numpy as np
 
-from e2e_course.backends.base import DrivingStatus, Observation
+from e2e_course.drive.backends.base import DrivingStatus, Observation
 from e2e_course.controls import Controls
-from e2e_course.drivers.base import Driver, DriverOutput
-from e2e_course.loop import run_episode
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.drive.drivers.base import Driver, DriverOutput
+from e2e_course.drive.loop import run_episode
+from e2e_course.record.recorder import DatasetRecorder
 
 TOPDOWN = (66, 232, 3)
 

@@ -1,4 +1,5 @@
-"""The package's layers point one way (README, Architecture), and the command line starts light."""
+"""The package's stages point one way (README, Architecture), no module imports itself back, functions
+stay short enough for a lesson, and the command line starts light."""
 import ast
 import subprocess
 import sys
@@ -6,55 +7,128 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "e2e_course"
 
-# ground floor 0 ... face 6; a module may import from its own layer or any lower one
-LAYERS = {
-    0: ["_version", "errors", "controls", "presets", "files", "stats"],
-    1: ["scenario", "camera", "dashcam", "render_process", "views", "env", "models", "backbones", "device", "distributed"],
-    2: ["dataset", "preprocess", "augment", "balance", "data", "weights", "checkpoint", "features"],
-    3: ["backends", "drivers", "gta"],
-    4: ["loop"],
-    5: ["recorder", "recorder_process", "collect", "record_human", "train", "evaluate", "benchmark", "diagnose", "explain", "saliency",
-        "video", "figures", "report", "learning_curve", "iterate", "pipeline"],
-    6: ["notebook", "exercises", "cli", "commands", "__init__", "__main__"],
+# ground floor 0 ... face 9; a module may import from its own package or from a package of a lower rank
+# (the loose modules of the ground floor and of the face may import each other)
+RANKS = {
+    0: ["_version", "errors", "controls", "presets", "files", "plotting"],
+    1: ["sim"],
+    2: ["data"],
+    3: ["learn", "gta"],
+    4: ["drive"],
+    5: ["record", "explain"],
+    6: ["evaluation"],
+    7: ["report"],
+    8: ["experiments"],
+    9: ["notebook", "exercises", "cli", "commands", "__init__", "__main__"],
 }
-LAYER_OF = {name: layer for layer, names in LAYERS.items() for name in names}
+RANK_OF = {name: rank for rank, names in RANKS.items() for name in names}
 
 
-def top_name(path: Path) -> str:
-    rel = path.relative_to(PACKAGE)
-    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+def module_of(path: Path) -> str:
+    """"sim.env", "drive.drivers" (a package's __init__), "__init__" (the package itself)."""
+    parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+    if parts[-1] == "__init__" and len(parts) > 1:
+        parts = parts[:-1]
+    return ".".join(parts)
 
 
-def imported(path: Path):
-    """The package modules a file imports (top-level name), lazily imported ones included."""
+def stage_of(module: str) -> str:
+    return module.split(".")[0]
+
+
+def imports(path: Path):
+    """(node, imported package module) for every import of the package in a file, lazy ones included."""
     tree = ast.parse(path.read_text())
-    depth = len(path.relative_to(PACKAGE).parts) - 1
+    me = module_of(path).split(".")
+    package = me if path.name == "__init__.py" and me != ["__init__"] else me[:-1]
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level:
-            base = list(path.relative_to(PACKAGE).parts[:depth - (node.level - 1)]) if node.level - 1 <= depth else []
-            parts = base + (node.module.split(".") if node.module else [])
-            names = [parts[0]] if parts else [a.name for a in node.names]
-            yield from names
+            base = package[:len(package) - (node.level - 1)]
+            if node.module:
+                yield node, ".".join(base + node.module.split("."))
+            else:
+                for a in node.names:
+                    yield node, ".".join(base + [a.name])
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("e2e_course."):
-            yield node.module.split(".")[1]
+            yield node, node.module[len("e2e_course."):]
         elif isinstance(node, ast.Import):
-            yield from (a.name.split(".")[1] for a in node.names if a.name.startswith("e2e_course."))
+            for a in node.names:
+                if a.name.startswith("e2e_course."):
+                    yield node, a.name[len("e2e_course."):]
 
 
-def test_every_module_has_a_layer():
-    modules = {top_name(p) for p in PACKAGE.rglob("*.py")}
-    assert modules <= set(LAYER_OF), sorted(modules - set(LAYER_OF))
+def modules() -> dict:
+    return {module_of(p): p for p in PACKAGE.rglob("*.py")}
 
 
-def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
+def resolve(name: str, known) -> str:
+    """The module an import names: ``from .x import f`` names module ``x``, ``from . import m`` module ``m``."""
+    while name and name not in known:
+        name = name.rpartition(".")[0]
+    return name
+
+
+def graph() -> dict:
+    known = modules()
+    return {m: {resolve(t, known) for _, t in imports(p)} - {"", m} for m, p in known.items()}
+
+
+def test_every_module_belongs_to_a_ranked_stage():
+    stages = {stage_of(m) for m in modules()}
+    assert {"sim", "data", "learn", "drive", "record", "evaluation", "explain", "report"} <= stages
+    assert stages <= set(RANK_OF), sorted(stages - set(RANK_OF))
+
+
+def test_no_import_runs_from_a_lower_stage_to_a_higher_one():
     upward = []
-    for path in PACKAGE.rglob("*.py"):
-        me = top_name(path)
-        for name in imported(path):
-            if name in LAYER_OF and LAYER_OF[name] > LAYER_OF[me]:
-                upward.append(f"{path.relative_to(PACKAGE)} (layer {LAYER_OF[me]}) imports {name} "
-                              f"(layer {LAYER_OF[name]})")
+    for me, targets in graph().items():
+        for t in targets:
+            a, b = stage_of(me), stage_of(t)
+            same_floor = RANK_OF[a] == RANK_OF[b] and RANK_OF[a] in (0, 9)    # loose modules of one floor
+            if a != b and RANK_OF[b] >= RANK_OF[a] and not same_floor:
+                upward.append(f"{me} ({a}, rank {RANK_OF[a]}) imports {t} ({b}, rank {RANK_OF[b]})")
     assert upward == []
+
+
+def cycles(edges: dict) -> list:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_known_circle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_module_imports_itself_back():
+    assert cycles(graph()) == []
 
 
 def test_help_imports_neither_torch_nor_highway_env():
@@ -66,16 +140,21 @@ def test_help_imports_neither_torch_nor_highway_env():
 
 
 MAX_FUNCTION_LINES = 80
+MAX_PARAMETERS = 8
+
+
+def functions():
+    """(path, node) of every function and method in the package."""
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                yield path, node
 
 
 def function_lengths():
     """(lines, "module:function") of every function and method in the package, longest first."""
-    out = []
-    for path in PACKAGE.rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                out.append((node.end_lineno - node.lineno + 1, f"{path.relative_to(PACKAGE)}:{node.name}"))
-    return sorted(out, reverse=True)
+    return sorted(((n.end_lineno - n.lineno + 1, f"{p.relative_to(PACKAGE)}:{n.name}") for p, n in functions()),
+                  reverse=True)
 
 
 def test_no_function_is_longer_than_a_lesson_can_show():
@@ -83,3 +162,42 @@ def test_no_function_is_longer_than_a_lesson_can_show():
     assert len(lengths) > 100                                   # the walk found the package's functions
     too_long = [(n, where) for n, where in lengths if n > MAX_FUNCTION_LINES]
     assert not too_long, f"functions over {MAX_FUNCTION_LINES} lines: {too_long}"
+
+
+def parameter_count(node) -> int:
+    a = node.args
+    names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+    return len([n for n in names if n not in ("self", "cls")])
+
+
+def test_parameter_count_counts_what_a_caller_passes():
+    tree = ast.parse("class C:\n    def f(self, a, b=1, *args, c, **kw): pass\ndef g(): pass")
+    fs = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]
+    assert sorted((f.name, parameter_count(f)) for f in fs) == [("f", 3), ("g", 0)]
+
+
+def test_no_function_takes_more_parameters_than_a_config_would_hold():
+    long = sorted(f"{p.relative_to(PACKAGE)}:{n.name} ({parameter_count(n)})" for p, n in functions()
+                  if parameter_count(n) > MAX_PARAMETERS)
+    assert not long, f"functions with over {MAX_PARAMETERS} parameters (use a config object): {long}"
+
+
+def bare_positional_flags(tree) -> list:
+    """Calls that pass ``None``, ``True`` or ``False`` by position: the reader cannot tell what they mean."""
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            for arg in node.args:
+                if isinstance(arg, ast.Constant) and (arg.value is None or isinstance(arg.value, bool)):
+                    out.append(node.lineno)
+    return out
+
+
+def test_bare_positional_flags_are_found():
+    assert bare_positional_flags(ast.parse("f(1, None)\ng(x=True)\nh(False)")) == [1, 3]
+
+
+def test_no_call_passes_a_bare_positional_none_true_or_false():
+    found = [f"{p.relative_to(PACKAGE)}:{line}" for p in PACKAGE.rglob("*.py")
+             for line in bare_positional_flags(ast.parse(p.read_text()))]
+    assert not found, f"calls passing None/True/False by position (name the argument): {found}"

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from e2e_course.augment import Augmenter, darken, flip, lateral_axis, shadow, shift
+from e2e_course.data.augment import Augmenter, darken, flip, lateral_axis, shadow, shift
 from e2e_course.controls import Controls
 
 FRAME = np.random.default_rng(0).integers(0, 256, (66, 232, 3), dtype=np.uint8)

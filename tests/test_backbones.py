@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from e2e_course import backbones as B
+from e2e_course.learn import backbones as B
 
 
 def _package_installed() -> bool:

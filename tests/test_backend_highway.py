@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from e2e_course.backends import BackendError, make_backend
-from e2e_course.backends.highway import HighwayBackend
+from e2e_course.drive.backends import BackendError, make_backend
+from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
-from e2e_course.scenario import build_course, course_plan
-from e2e_course.views import TOPDOWN_SHAPE, ViewError
+from e2e_course.sim.road import build_course, course_plan
+from e2e_course.sim.views import TOPDOWN_SHAPE, ViewError
 
 
 def test_course_has_left_and_right_curves_of_highway_radius():

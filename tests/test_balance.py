@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from e2e_course.balance import (
+from e2e_course.data.balance import (
     NO_BALANCE,
     BalanceConfig,
     BalanceError,

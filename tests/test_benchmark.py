@@ -4,7 +4,7 @@ from dataclasses import replace
 import pytest
 
 from e2e_course import presets
-from e2e_course.benchmark import (
+from e2e_course.evaluation.benchmark import (
     CONSTANT,
     EXPERT,
     LEVELS,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from highway_env.road.lane import StraightLane
 
-from e2e_course.camera import Camera, CameraError, car_to_world, pose_of, world_to_car
+from e2e_course.sim.camera import Camera, CameraError, car_to_world, pose_of, world_to_car
 
 
 def pinhole(cam: Camera, x: float, y: float, z: float) -> tuple[float, float]:

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from e2e_course.checkpoint import (
+from e2e_course.learn.checkpoint import (
     REQUIRED,
     CheckpointError,
     dataset_hash,
@@ -10,8 +10,8 @@ from e2e_course.checkpoint import (
     make_meta,
     save_checkpoint,
 )
-from e2e_course.models import build_model
-from e2e_course.preprocess import PreprocessConfig
+from e2e_course.learn.models import build_model
+from e2e_course.data.preprocess import PreprocessConfig
 
 PRE = PreprocessConfig(left=32).to_dict()
 

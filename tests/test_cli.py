@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from e2e_course.cli import main
-from e2e_course.dataset import open_dataset
+from e2e_course.data.dataset import open_dataset
 
 
 def test_collect_then_resume_then_info(tmp_path, capsys):

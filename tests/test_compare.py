@@ -36,7 +36,7 @@ def test_compare_refuses_other_levels_or_seeds(tmp_path, capsys):
 
 
 def test_compare_reads_a_run_folders_one_driver_results(tmp_path, capsys):
-    from e2e_course.benchmark import CONSTANT, EXPERT, run_suite
+    from e2e_course.evaluation.benchmark import CONSTANT, EXPERT, run_suite
     from e2e_course.presets import get_preset
     p = get_preset("quick", eval_episodes=3, eval_seconds=3)
     run_suite({"expert": EXPERT, "constant": CONSTANT}, "cruise", p, tmp_path, progress=False, log=None)

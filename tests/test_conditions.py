@@ -4,8 +4,8 @@ import json
 import pytest
 
 from e2e_course.cli import main
-from e2e_course.collect import ConditionBackends, check_conditions, collect
-from e2e_course.dataset import DatasetError
+from e2e_course.record.collect import ConditionBackends, check_conditions, collect
+from e2e_course.data.dataset import DatasetError
 from e2e_course.presets import CONDITIONS, get_preset
 
 

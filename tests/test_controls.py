@@ -3,7 +3,7 @@ import math
 import pytest
 
 from e2e_course.controls import Controls, ControlsError
-from e2e_course.env import pedal_acceleration, throttle_for_acceleration
+from e2e_course.sim.env import pedal_acceleration, throttle_for_acceleration
 from e2e_course.presets import PresetError, get_preset
 
 

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from e2e_course.backends.highway import HighwayBackend
+from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
-from e2e_course.drivers.base import Driver, DriverOutput
-from e2e_course.drivers.dagger import DaggerDriver, beta_schedule
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import Observer, run_episode
+from e2e_course.drive.drivers.base import Driver, DriverOutput
+from e2e_course.drive.drivers.dagger import DaggerDriver, beta_schedule
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import Observer, run_episode
 
 
 class SteerRight(Driver):

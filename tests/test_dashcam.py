@@ -13,8 +13,8 @@ from highway_env.road.lane import (
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
-from e2e_course.camera import Camera, car_to_world
-from e2e_course.dashcam import (
+from e2e_course.sim.camera import Camera, car_to_world
+from e2e_course.sim.dashcam import (
     BONNET,
     CLASSES,
     MARKING,
@@ -28,7 +28,7 @@ from e2e_course.dashcam import (
     DashcamRenderer,
     Lighting,
 )
-from e2e_course.scenario import build_course
+from e2e_course.sim.road import build_course
 
 WIDTH = 4.0
 

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.collect import collect, side_camera_label
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.record.collect import collect, side_camera_label
 from e2e_course.controls import Controls
-from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import run_episode
-from e2e_course.views import ViewError
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import run_episode
+from e2e_course.sim.views import ViewError
 
 
 def test_dashcam_frames_have_sky_above_and_road_below_and_repeat_per_seed():

@@ -6,22 +6,22 @@ import pytest
 import torch
 from fakes import record_wavy
 
-from e2e_course.augment import Augmenter
-from e2e_course.balance import (
+from e2e_course.data.augment import Augmenter
+from e2e_course.data.balance import (
     BalanceConfig,
     BalanceError,
     balance_dataset,
     dataset_balance_report,
 )
-from e2e_course.data import (
+from e2e_course.data.loader import (
     DataError,
     FrameDataset,
     make_loader,
     split_by_episode,
     split_by_frame,
 )
-from e2e_course.dataset import open_dataset
-from e2e_course.preprocess import (
+from e2e_course.data.dataset import open_dataset
+from e2e_course.data.preprocess import (
     PreprocessConfig,
     PreprocessError,
     default_config,

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from fakes import LearnableBackend, record_labelled
 
-from e2e_course.checkpoint import load_checkpoint
+from e2e_course.learn.checkpoint import load_checkpoint
 
 SCRIPT = Path(__file__).with_name("ddp_train.py")
 
@@ -48,6 +48,6 @@ def test_only_rank_zero_logs_and_writes(runs):
 
 def test_a_missing_rendezvous_is_torchs_error_not_a_hang(tmp_path):
     env = {"WORLD_SIZE": "2", "RANK": "0", "LOCAL_RANK": "0", "PATH": "/usr/bin:/bin"}
-    code = "from e2e_course.distributed import context, start; import torch; start(context(), torch.device('cpu'))"
+    code = "from e2e_course.learn.distributed import context, start; import torch; start(context(), torch.device('cpu'))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode != 0 and "MASTER_ADDR" in r.stderr

@@ -5,11 +5,11 @@ import pytest
 import torch
 from fakes import DriftBackend
 
-from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
 from e2e_course.controls import FULL_BRAKE, Controls
-from e2e_course.drivers.model import ModelDriver, ModelMismatchError
-from e2e_course.evaluate import (
+from e2e_course.drive.drivers.model import ModelDriver, ModelMismatchError
+from e2e_course.evaluation.metrics import (
     METRIC_KEYS,
     aggregate,
     autonomy_percent,
@@ -17,10 +17,10 @@ from e2e_course.evaluate import (
     load_scenario_config,
     propose_mix,
 )
-from e2e_course.loop import EpisodeSummary, run_episode
-from e2e_course.models import PilotNet
-from e2e_course.preprocess import PreprocessConfig, default_config
-from e2e_course.scenario import ScenarioError
+from e2e_course.drive.loop import EpisodeSummary, run_episode
+from e2e_course.learn.models import PilotNet
+from e2e_course.data.preprocess import PreprocessConfig, default_config
+from e2e_course.sim.road import ScenarioError
 
 
 def make_checkpoint(path, config=None, **extra):
@@ -72,7 +72,7 @@ def test_model_driver_gain_cap_and_nan(tmp_path):
 def test_model_driver_predicts_from_the_checkpoint_preprocessing(tmp_path):
     d = ModelDriver(make_checkpoint(tmp_path / "m.pt"))
     frame = np.random.default_rng(0).integers(0, 255, (66, 232, 3), dtype=np.uint8)
-    from e2e_course.preprocess import preprocess
+    from e2e_course.data.preprocess import preprocess
     with torch.no_grad():
         expected = d.model(preprocess(frame, d.config)[None])[0].numpy()
     threads = torch.get_num_threads()
@@ -93,7 +93,7 @@ def test_nan_model_brakes_and_ends_as_a_failure(tmp_path):
 
 
 def test_mismatched_checkpoint_is_refused_before_driving(tmp_path):
-    from e2e_course.backends.highway import HighwayBackend
+    from e2e_course.drive.backends.highway import HighwayBackend
     wide = PreprocessConfig(left=0, right=400)
     d = ModelDriver(make_checkpoint(tmp_path / "m.pt", config=wide))
     with pytest.raises(ModelMismatchError, match="right"):

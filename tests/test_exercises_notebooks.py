@@ -94,8 +94,8 @@ def test_flip_axes(capsys):
 
 
 def test_balanced_count(capsys):
-    from e2e_course.balance import BalanceConfig, balance_dataset
-    from e2e_course.dataset import open_dataset
+    from e2e_course.data.balance import BalanceConfig, balance_dataset
+    from e2e_course.data.dataset import open_dataset
     ds = open_dataset(SAMPLE)
     n = len(balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0)[0])
     plain = len(balance_dataset(ds, BalanceConfig(), seed=0)[0])

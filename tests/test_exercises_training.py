@@ -21,9 +21,9 @@ def data(tmp_path_factory):
 
 
 def test_mean_baseline(capsys, data):
-    from e2e_course.dataset import open_dataset
-    from e2e_course.pipeline import baseline_val_loss
-    from e2e_course.train import TrainConfig, prepare_indices
+    from e2e_course.data.dataset import open_dataset
+    from e2e_course.experiments.pipeline import baseline_val_loss
+    from e2e_course.learn.train import TrainConfig, prepare_indices
     ds = open_dataset(data)
     want = baseline_val_loss(ds, "quick", 0)
     assert "right: " in verdict(capsys, True, tx.check_mean_baseline, want, data, "quick")
@@ -46,7 +46,7 @@ def test_head_parameters(capsys):
     assert "6,720 numbers" in verdict(capsys, False, tx.check_head_parameters, 12)
     assert "whole number" in verdict(capsys, False, tx.check_head_parameters, None)
     # the default head (256, 64) of the VGG-19 transfer model, as build_model counts it
-    from e2e_course.models import build_model, count_parameters
+    from e2e_course.learn.models import build_model, count_parameters
     assert verdict(capsys, True, tx.check_head_parameters, count_parameters(build_model("vgg19"))[0], "vgg19", (256, 64))
 
 
@@ -71,7 +71,7 @@ def test_time_to_reach(capsys, tmp_path):
 
 
 def test_dropout_run(capsys, data, tmp_path):
-    from e2e_course.train import train
+    from e2e_course.learn.train import train
     fast = {"preset": "quick", "epochs": 1, "batch_size": 32, "progress": False, "log": None}
     assert "no run in" in verdict(capsys, False, tx.check_dropout_run, tmp_path / "exercise-dropout")
     train(data, "pilotnet", tmp_path / "pilotnet", **fast)

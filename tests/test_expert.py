@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.drivers.expert import ExpertDriver, MixError, parse_mix
-from e2e_course.loop import Observer, run_episode
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.drive.drivers.expert import ExpertDriver, MixError, parse_mix
+from e2e_course.drive.loop import Observer, run_episode
 
 
 class Log(Observer):

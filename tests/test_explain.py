@@ -1,11 +1,11 @@
-"""Saliency maps with known answers (e2e_course.explain, notebook 06)."""
+"""Saliency maps with known answers (e2e_course.explain.methods, notebook 06)."""
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from e2e_course.explain import (
+from e2e_course.explain.methods import (
     METHODS,
     RANDOMIZATION_THRESHOLD,
     ExplainError,
@@ -25,7 +25,7 @@ from e2e_course.explain import (
     saliency_by_class,
     visual_backprop,
 )
-from e2e_course.models import INPUT_SHAPE, PilotNet, VGG19Transfer
+from e2e_course.learn.models import INPUT_SHAPE, PilotNet, VGG19Transfer
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

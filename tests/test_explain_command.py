@@ -5,10 +5,10 @@ import pytest
 import torch
 from PIL import Image
 
-from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
-from e2e_course.models import PilotNet
-from e2e_course.preprocess import default_config
+from e2e_course.learn.models import PilotNet
+from e2e_course.data.preprocess import default_config
 
 PNG = b"\x89PNG\r\n\x1a\n"
 JSON_KEYS = {"checkpoint", "model_kind", "method", "output", "source", "view", "frames", "randomization",

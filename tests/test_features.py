@@ -4,16 +4,16 @@ import torch
 from fakes import NoiseBackend, record_labelled
 from torch import nn
 
-from e2e_course.augment import flip
-from e2e_course.dataset import open_dataset
-from e2e_course.features import (
+from e2e_course.data.augment import flip
+from e2e_course.data.dataset import open_dataset
+from e2e_course.learn.features import (
     FeatureCacheError,
     apply_variant,
     cached_features,
     compute_features,
     variant_labels,
 )
-from e2e_course.preprocess import config_for_dataset
+from e2e_course.data.preprocess import config_for_dataset
 
 
 def record(root, episodes, steps=5):
@@ -91,7 +91,7 @@ def test_variant_labels_and_errors(ds, tmp_path):
 
 
 def test_a_dataset_of_two_folders_caches_each_folder_on_its_own(tmp_path):
-    from e2e_course.dataset import open_dataset
+    from e2e_course.data.dataset import open_dataset
     a, b = record(tmp_path / "a", 2), record(tmp_path / "b", 2)
     cfg, c = config_for_dataset(a), tmp_path / "c"
     alone = cached_features(a, stand_in(), cfg, "w", cache_dir=c, progress=False, log=None)

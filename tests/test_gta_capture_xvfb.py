@@ -6,12 +6,12 @@ import os
 import numpy as np
 import pytest
 
-from e2e_course.backends.gta import GTABackend
-from e2e_course.drivers.base import ConstantDriver
+from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.drivers.base import ConstantDriver
 from e2e_course.gta.capture import CaptureError, ScreenCapture
 from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
 from e2e_course.gta.xvfb import VirtualScreen, xvfb_path
-from e2e_course.loop import run_episode
+from e2e_course.drive.loop import run_episode
 
 WINDOW_POS, WINDOW_SIZE = (100, 50), (320, 240)      # (x, y), (width, height)
 
@@ -123,11 +123,11 @@ def test_recorded_capture_settings_drive_the_same_grab(display, window, tmp_path
     import cv2
 
     from e2e_course.commands.drive import gta_backend
-    from e2e_course.dataset import open_dataset
-    from e2e_course.drivers.gamepad import GamepadDriver
+    from e2e_course.data.dataset import open_dataset
+    from e2e_course.drive.drivers.gamepad import GamepadDriver
     from e2e_course.gta.fakes import ScriptedJoystick, pad_frame
     from e2e_course.gta.gamepad import GamepadReader, PadMapping
-    from e2e_course.record_human import record_human
+    from e2e_course.record.human import record_human
 
     def reader(n):
         js = ScriptedJoystick([pad_frame(0.2, rt=0.5)] * n + [pad_frame(buttons={6})])

@@ -168,7 +168,7 @@ def test_a_button_mapped_twice_is_refused_naming_both(tmp_path):
 
 
 def test_pad_driver_tags_frames_with_scripted_button_events():
-    from e2e_course.drivers.gamepad import GamepadDriver
+    from e2e_course.drive.drivers.gamepad import GamepadDriver
     frames = ([controller_frame(0.2, rt=0.5)] * 2 + [controller_frame(0.2, rt=0.5, buttons={SDL_X})]
               + [controller_frame(0.2, rt=0.5)] * 2 + [controller_frame(buttons={SDL_B})]
               + [controller_frame(buttons={SDL_B})] + [controller_frame()] + [controller_frame(buttons={SDL_B})]
@@ -186,7 +186,7 @@ def test_pad_driver_tags_frames_with_scripted_button_events():
 
 
 def test_pad_driver_input_active_past_the_deadzone():
-    from e2e_course.drivers.gamepad import GamepadDriver
+    from e2e_course.drive.drivers.gamepad import GamepadDriver
     r, _ = controller_reader([controller_frame(0.3), controller_frame(0.5), controller_frame(lt=0.6)])
     d = GamepadDriver(r, show=False, realtime=False, say=None)
     d.reset(backend=SimpleNamespace(name="gta", paced=True, fps=10))

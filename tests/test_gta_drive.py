@@ -5,18 +5,18 @@ from types import SimpleNamespace
 
 import pytest
 
-from e2e_course.backends.gta import GTABackend, check_resize
+from e2e_course.drive.backends.gta import GTABackend, check_resize
 from e2e_course.commands.drive import capture_size_note, gta_backend, gta_capture_options
-from e2e_course.dataset import open_dataset
-from e2e_course.drivers.gamepad import GamepadDriver
-from e2e_course.drivers.model import ModelDriver, ModelMismatchError
+from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.drivers.gamepad import GamepadDriver
+from e2e_course.drive.drivers.model import ModelDriver, ModelMismatchError
 from e2e_course.errors import CourseError
 from e2e_course.gta.capture import CaptureError, place_region
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping
 from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
-from e2e_course.loop import run_episode
-from e2e_course.record_human import record_human
+from e2e_course.drive.loop import run_episode
+from e2e_course.record.human import record_human
 
 RECORDED = {"window": "Grand Theft Auto V", "region": [0, 240, 701, 141], "grabbed": [8, 271, 701, 141],
             "size": [701, 141], "resize": [320, 64], "fps": 8.0}
@@ -75,7 +75,7 @@ def test_a_grab_of_another_size_is_noted():
 @pytest.fixture(scope="module")
 def gta_run(tmp_path_factory):
     """A GTA recording at --resize 80x45 from a 160x90 screen, and PilotNet trained on it for one epoch."""
-    from e2e_course.train import train
+    from e2e_course.learn.train import train
     root = tmp_path_factory.mktemp("gta")
     for ep in range(3):
         frames = [pad_frame(0.3 * ((i % 7) - 3) / 3, rt=0.5) for i in range(30)] + [pad_frame(buttons={6})]

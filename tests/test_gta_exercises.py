@@ -57,9 +57,9 @@ def test_next_mix(capsys):
 
 
 def test_my_recording(capsys, tmp_path):
-    from e2e_course.backends import make_backend
-    from e2e_course.drivers.keyboard import KeyboardDriver
-    from e2e_course.record_human import record_human
+    from e2e_course.drive.backends import make_backend
+    from e2e_course.drive.drivers.keyboard import KeyboardDriver
+    from e2e_course.record.human import record_human
     assert "not a folder" in verdict(capsys, False, ex.check_my_recording, tmp_path / "none")
     sample = Path(__file__).resolve().parents[1] / "datasets" / "sample"
     assert "not recorded by a person" in verdict(capsys, False, ex.check_my_recording, sample)

@@ -189,7 +189,7 @@ def test_windows_only_parts_fail_with_install_hint():
 
 
 def test_import_never_needs_windows_packages():
-    code = ("import sys, e2e_course, e2e_course.gta, e2e_course.backends.gta, e2e_course.drivers.gamepad, "
+    code = ("import sys, e2e_course, e2e_course.gta, e2e_course.drive.backends.gta, e2e_course.drive.drivers.gamepad, "
             "e2e_course.gta.vpad, e2e_course.gta.capture, e2e_course.commands.gamepad; "
             "bad = [m for m in ('vgamepad', 'dxcam', 'pyvjoy', 'pyvjoystick', 'mss', 'pygame') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")

@@ -5,18 +5,18 @@ import math
 import numpy as np
 import pytest
 
-from e2e_course.backends import make_backend
-from e2e_course.backends.gta import GTABackend
+from e2e_course.drive.backends import make_backend
+from e2e_course.drive.backends.gta import GTABackend
 from e2e_course.controls import Controls
-from e2e_course.dataset import STRATEGIES, open_dataset
-from e2e_course.drivers.base import ConstantDriver
-from e2e_course.drivers.gamepad import GamepadDriver
+from e2e_course.data.dataset import STRATEGIES, open_dataset
+from e2e_course.drive.drivers.base import ConstantDriver
+from e2e_course.drive.drivers.gamepad import GamepadDriver
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping, axes_to_controls
 from e2e_course.gta.keys import KeyPoller
 from e2e_course.gta.vpad import SAFE, MemoryVirtualPad, SafePad
-from e2e_course.loop import Observer, run_episode
-from e2e_course.record_human import record_human
+from e2e_course.drive.loop import Observer, run_episode
+from e2e_course.record.human import record_human
 
 MAPPING = PadMapping()            # Windows layout: LT axis 4, RT axis 5; pause 7, quit 6
 PAUSE, QUIT = MAPPING.pause_button, MAPPING.quit_button

@@ -6,13 +6,13 @@ import time
 
 import pytest
 
-from e2e_course.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend
 from e2e_course.controls import NEUTRAL, Controls
-from e2e_course.drivers.base import Driver, DriverOutput
+from e2e_course.drive.drivers.base import Driver, DriverOutput
 from e2e_course.gta.deps import CaptureError
 from e2e_course.gta.fakes import SyntheticCapture
 from e2e_course.gta.vpad import SAFE, MemoryVirtualPad, SafePad
-from e2e_course.loop import run_episode
+from e2e_course.drive.loop import run_episode
 
 MODEL = Controls(30, 40)
 

@@ -6,10 +6,11 @@ import pytest
 import torch
 
 from e2e_course import presets
-from e2e_course.collect import collect
-from e2e_course.dataset import open_dataset
-from e2e_course.iterate import run_iterations
-from e2e_course.pipeline import train_one
+from e2e_course.record.collect import collect
+from e2e_course.data.dataset import open_dataset
+from e2e_course.experiments.iterations import run_iterations
+from e2e_course.learn.train import TrainConfig
+from e2e_course.learn.train_one import train_one
 
 
 @pytest.fixture
@@ -19,7 +20,8 @@ def base(tmp_path, monkeypatch):
     p = replace(presets.PRESETS["quick"], collect_frames=120, episode_seconds=4, train_frames=80, val_frames=30,
                 epochs=1, batch_size=32, eval_episodes=2, eval_seconds=2, vehicles_count=4)
     collect(tmp_path / "data", frames=p.collect_frames, preset=p, progress=False)
-    done = train_one(tmp_path / "data", "pilotnet", tmp_path / "pilotnet", p, 0, None, False, False, lambda m: None)
+    done = train_one(tmp_path / "data", tmp_path / "pilotnet", TrainConfig.from_preset(p, model="pilotnet"),
+                     progress=False, log=lambda m: None)
     return p, {"pilotnet": done["checkpoint"]}
 
 
@@ -48,8 +50,8 @@ def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
 
 
 def test_a_round_recorded_with_another_mix_is_refused(base, tmp_path):
-    from e2e_course.dataset import DatasetError
-    from e2e_course.iterate import mix_round
+    from e2e_course.data.dataset import DatasetError
+    from e2e_course.experiments.iterations import mix_round
     p, _ = base
     root = tmp_path / "it"
     collect(root / "round-1" / "data", frames=30, preset=p, mix="100,0,0", progress=False)

@@ -1,4 +1,4 @@
-"""Keyboard driving (e2e_course.drivers.keyboard): the smoother's known answers, the driver on
+"""Keyboard driving (e2e_course.drive.drivers.keyboard): the smoother's known answers, the driver on
 scripted key events, and the real pygame window on SDL's offscreen video driver."""
 import math
 from types import SimpleNamespace
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from e2e_course.controls import NEUTRAL
-from e2e_course.drivers.keyboard import (
+from e2e_course.drive.drivers.keyboard import (
     KeyboardDriver,
     KeyEvent,
     KeySmoother,

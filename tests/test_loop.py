@@ -1,8 +1,8 @@
 import pytest
 from fakes import DriftBackend
 
-from e2e_course.drivers import ConstantDriver
-from e2e_course.loop import Observer, run_episode
+from e2e_course.drive.drivers import ConstantDriver
+from e2e_course.drive.loop import Observer, run_episode
 
 
 class Count(Observer):

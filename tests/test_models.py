@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from e2e_course.models import (
+from e2e_course.learn.models import (
     INPUT_SHAPE,
     ModelError,
     PilotNet,

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from fakes import DriftBackend, PatternBackend, WavyDriver, record_wavy
 
-from e2e_course.data import FrameDataset, split_by_episode
-from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.loop import run_episode
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.data.loader import FrameDataset, split_by_episode
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.drive.loop import run_episode
+from e2e_course.record.recorder import DatasetRecorder
 
 
 def test_two_folders_read_as_one_with_distinct_episodes(tmp_path):
@@ -49,7 +49,7 @@ def test_folders_of_another_view_or_frame_shape_do_not_mix(tmp_path):
 
 
 def test_split_folders_keeps_validation_and_trains_on_every_added_frame(tmp_path):
-    from e2e_course.train import TrainConfig, prepare_indices
+    from e2e_course.learn.train import TrainConfig, prepare_indices
     a, b = record_wavy(tmp_path / "a", episodes=4, steps=6), record_wavy(tmp_path / "b", episodes=3, steps=5)
     cfg = TrainConfig(train_frames=10, val_frames=5, balance=None, seed=3)
     alone_train, alone_val, _ = prepare_indices(open_dataset(a), cfg)

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from e2e_course import notebook, presets
-from e2e_course.dataset import open_dataset
+from e2e_course.data.dataset import open_dataset
 
 
 @pytest.fixture

@@ -1,9 +1,9 @@
 """collect --workers: several simulator processes, one dataset, disjoint seeds, resumable, guarded."""
 import pytest
 
-from e2e_course.collect import collect
-from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.record.collect import collect
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.record.recorder import DatasetRecorder
 
 
 def test_two_workers_write_one_valid_dataset_with_disjoint_seeds_and_resume(tmp_path):

@@ -7,13 +7,13 @@ import torch
 from PIL import Image
 
 from e2e_course import presets
-from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
-from e2e_course.dataset import open_dataset
-from e2e_course.evaluate import METRIC_KEYS
-from e2e_course.models import PilotNet
-from e2e_course.pipeline import run_pipeline
-from e2e_course.preprocess import default_config
+from e2e_course.data.dataset import open_dataset
+from e2e_course.evaluation.metrics import METRIC_KEYS
+from e2e_course.learn.models import PilotNet
+from e2e_course.experiments.pipeline import run_pipeline
+from e2e_course.data.preprocess import default_config
 
 DRIVERS = ("pilotnet", "efficientnet_lite0", "vgg19", "expert", "constant")
 
@@ -28,7 +28,7 @@ def tiny_quick(monkeypatch, tmp_path):
     return small
 
 
-@pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
+@pytest.mark.filterwarnings("ignore::e2e_course.learn.weights.RandomInitWarning")
 def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path, monkeypatch):
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "no_weights_here"))
     out = tmp_path / "run"

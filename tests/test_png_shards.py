@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from e2e_course.collect import collect
-from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.record.collect import collect
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.record.recorder import DatasetRecorder
 
 
 def test_png_frames_are_the_raw_frames_and_smaller(tmp_path):

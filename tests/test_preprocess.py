@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from e2e_course.preprocess import (
+from e2e_course.data.preprocess import (
     PreprocessConfig,
     PreprocessError,
     default_config,
@@ -84,7 +84,7 @@ def test_bad_inputs():
 
 
 def test_dashcam_default_crop_removes_the_sky_and_keeps_200x66():
-    from e2e_course.camera import Camera
+    from e2e_course.sim.camera import Camera
     c = default_config((88, 200, 3), "dashcam")
     cam = Camera()
     assert c.crop_box((88, 200)) == (22, 88, 0, 200)

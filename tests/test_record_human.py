@@ -7,18 +7,19 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from e2e_course.backends import make_backend
-from e2e_course.backends.gta import GTABackend
-from e2e_course.balance import dataset_balance_report
+from e2e_course.drive.backends import make_backend
+from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.data.balance import dataset_balance_report
 from e2e_course.cli import main
 from e2e_course.commands import record_human as cmd
-from e2e_course.dataset import DatasetError, dataset_info, open_dataset
-from e2e_course.drivers.gamepad import GamepadDriver
-from e2e_course.drivers.keyboard import KeyboardDriver, KeySmoother
-from e2e_course.evaluate import propose_mix
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.data.summary import dataset_info
+from e2e_course.drive.drivers.gamepad import GamepadDriver
+from e2e_course.drive.drivers.keyboard import KeyboardDriver, KeySmoother
+from e2e_course.evaluation.metrics import propose_mix
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping
-from e2e_course.record_human import check_folder, record_human, recorded_mix
+from e2e_course.record.human import check_folder, record_human, recorded_mix
 
 A, B, X, QUIT = 0, 1, 2, 6
 
@@ -33,7 +34,7 @@ def key_script():
 
 def expected_controls(script, fps=15.0):
     """What the smoother gives for the script's held keys (the driver's arithmetic, restated)."""
-    from e2e_course.drivers.keyboard import KEYMAP
+    from e2e_course.drive.drivers.keyboard import KEYMAP
     k, held, out = KeySmoother(), set(), []
     for batch in script:
         if ("down", "escape") in batch:

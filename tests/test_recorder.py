@@ -5,10 +5,10 @@ import pytest
 from fakes import DriftBackend
 
 from e2e_course.controls import Controls
-from e2e_course.dataset import STRATEGIES, DatasetError, open_dataset
-from e2e_course.drivers import ConstantDriver, DriverOutput
-from e2e_course.loop import run_episode
-from e2e_course.recorder import DatasetRecorder
+from e2e_course.data.dataset import STRATEGIES, DatasetError, open_dataset
+from e2e_course.drive.drivers import ConstantDriver, DriverOutput
+from e2e_course.drive.loop import run_episode
+from e2e_course.record.recorder import DatasetRecorder
 
 
 def record(out, steps, episode=0, seed=0, **kw):

@@ -8,14 +8,14 @@ import textwrap
 import numpy as np
 import pytest
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.collect import collect
-from e2e_course.dataset import DatasetError, open_dataset
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import run_episode
-from e2e_course.recorder import DatasetRecorder
-from e2e_course.recorder_process import ProcessRecorder
-from e2e_course.render_process import RenderProcessError
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.record.collect import collect
+from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import run_episode
+from e2e_course.record.recorder import DatasetRecorder
+from e2e_course.record.recorder_process import ProcessRecorder
+from e2e_course.sim.render_process import RenderProcessError
 from fakes import wait_until_gone
 
 QUICK = dict(preset="quick", episode_seconds=4, progress=False)
@@ -80,10 +80,10 @@ def test_what_was_sent_is_written_when_the_simulators_process_dies(tmp_path):
     script = tmp_path / "die.py"
     script.write_text(textwrap.dedent(f"""
         import os
-        from e2e_course.backends.highway import HighwayBackend
-        from e2e_course.drivers.expert import ExpertDriver
-        from e2e_course.loop import run_episode
-        from e2e_course.recorder_process import ProcessRecorder
+        from e2e_course.drive.backends.highway import HighwayBackend
+        from e2e_course.drive.drivers.expert import ExpertDriver
+        from e2e_course.drive.loop import run_episode
+        from e2e_course.record.recorder_process import ProcessRecorder
         b = HighwayBackend(render="process")
         rec = ProcessRecorder({str(tmp_path / 'ds')!r}, b.frame_shape, b.name, b.fps)
         run_episode(b, ExpertDriver(seed=0), [rec], seed=0, max_steps=100, on_failure="ignore")
@@ -123,7 +123,7 @@ def test_the_render_process_leaves_ctrl_c_to_the_simulators_process():
 
 
 def test_collect_records_in_the_render_process_unless_told_not_to(tmp_path, monkeypatch):
-    from e2e_course import collect as collect_module
+    from e2e_course.record import collect as collect_module
     from e2e_course.cli import main
     made = []
     monkeypatch.setattr(collect_module, "ProcessRecorder",

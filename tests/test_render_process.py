@@ -7,13 +7,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.collect import collect
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.record.collect import collect
 from e2e_course.controls import Controls
-from e2e_course.dataset import open_dataset
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.loop import Observer, run_episode
-from e2e_course.render_process import PendingFrame, RenderProcessError
+from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import Observer, run_episode
+from e2e_course.sim.render_process import PendingFrame, RenderProcessError
 from fakes import wait_until_gone
 
 SCENE = {"vehicles_count": 25, "cut_in_rate": 6.0, "lighting": "dusk", "shadows": 0.5}
@@ -96,7 +96,7 @@ def test_collect_with_a_render_process_records_the_same_dataset(tmp_path):
 def test_a_script_without_a_main_guard_can_collect_with_a_render_process(tmp_path):
     script = tmp_path / "record.py"
     script.write_text(textwrap.dedent(f"""
-        from e2e_course.collect import collect
+        from e2e_course.record.collect import collect
         r = collect({str(tmp_path / 'ds')!r}, frames=30, preset="quick", progress=False, render_process=True)
         print("RECORDED", r.frames)"""))
     run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300,
@@ -107,7 +107,7 @@ def test_a_script_without_a_main_guard_can_collect_with_a_render_process(tmp_pat
 
 def test_a_render_process_leaves_quietly_when_its_simulator_exits_without_closing(tmp_path):
     script = tmp_path / "forget.py"
-    script.write_text("import numpy as np\nfrom e2e_course.backends.highway import HighwayBackend\n"
+    script.write_text("import numpy as np\nfrom e2e_course.drive.backends.highway import HighwayBackend\n"
                       "b = HighwayBackend(render='process')\nnp.asarray(b.reset(seed=0).frame)\n"
                       "print('CHILD', b.task.view.process.process.pid)\n")
     run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
@@ -139,7 +139,7 @@ def test_two_simulators_share_one_render_process_and_each_gets_its_own_frames():
 
 
 def test_outside_posix_the_render_process_is_refused_with_the_reason(monkeypatch):
-    from e2e_course import render_process
+    from e2e_course.sim import render_process
     monkeypatch.setattr(render_process.os, "name", "nt")
     with pytest.raises(RenderProcessError, match="needs Linux or macOS"):
         render_process.RenderProcess()

@@ -1,13 +1,13 @@
-"""Where the model looks on the course's frames (e2e_course.saliency, notebook 06)."""
+"""Where the model looks on the course's frames (e2e_course.explain.maps, notebook 06)."""
 import numpy as np
 import pytest
 import torch
 from PIL import Image
 from torch import nn
 
-from e2e_course import dashcam
-from e2e_course.benchmark import level_scenario, level_seeds, model_spec, run_job
-from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.sim import dashcam
+from e2e_course.evaluation.benchmark import level_scenario, level_seeds, model_spec, run_job
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.exercises.saliency import (
     check_braking_vehicles,
     check_head_randomisation,
@@ -15,11 +15,11 @@ from e2e_course.exercises.saliency import (
     check_vbp_map_sizes,
     pilotnet_map_sizes,
 )
-from e2e_course.explain import ExplainError, crop_class_map, randomization_check, visual_backprop
-from e2e_course.models import PilotNet
-from e2e_course.preprocess import default_config
+from e2e_course.explain.methods import ExplainError, crop_class_map, randomization_check, visual_backprop
+from e2e_course.learn.models import PilotNet
+from e2e_course.data.preprocess import default_config
 from e2e_course.presets import PRESETS
-from e2e_course.saliency import (
+from e2e_course.explain.maps import (
     GROUPS,
     Explainer,
     check_method,

@@ -1,11 +1,11 @@
-"""Known answers for the bootstrap statistics of notebook 04 (e2e_course.stats)."""
+"""Known answers for the bootstrap statistics of notebook 04 (e2e_course.evaluation.stats)."""
 import math
 import warnings
 
 import numpy as np
 import pytest
 
-from e2e_course.stats import (
+from e2e_course.evaluation.stats import (
     Interval,
     StatsError,
     autonomy_interval,

@@ -7,24 +7,24 @@ import numpy as np
 import pytest
 import torch
 
-from e2e_course.backends import make_backend
-from e2e_course.backends.gta import GTABackend
-from e2e_course.checkpoint import make_meta, save_checkpoint
+from e2e_course.drive.backends import make_backend
+from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
 from e2e_course.controls import Controls
-from e2e_course.dataset import open_dataset
-from e2e_course.drivers.base import ConstantDriver
-from e2e_course.drivers.expert import ExpertDriver
-from e2e_course.drivers.gamepad import GamepadDriver
-from e2e_course.drivers.keyboard import KeyboardDriver
-from e2e_course.drivers.supervised import ExpertTakeover, InputTakeover, SupervisedDriver
+from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.drivers.base import ConstantDriver
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.drivers.gamepad import GamepadDriver
+from e2e_course.drive.drivers.keyboard import KeyboardDriver
+from e2e_course.drive.drivers.supervised import ExpertTakeover, InputTakeover, SupervisedDriver
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping
 from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
-from e2e_course.loop import Observer, run_episode
-from e2e_course.models import PilotNet
-from e2e_course.preprocess import default_config
-from e2e_course.record_human import TakeoverRecorder, record_human
+from e2e_course.drive.loop import Observer, run_episode
+from e2e_course.learn.models import PilotNet
+from e2e_course.data.preprocess import default_config
+from e2e_course.record.human import TakeoverRecorder, record_human
 
 
 class Steps(Observer):

@@ -4,16 +4,16 @@ import pytest
 import torch
 from fakes import LearnableBackend, record_labelled
 
-import e2e_course.train as train_mod
+import e2e_course.learn.train as train_mod
 from e2e_course import cli
-from e2e_course.checkpoint import CheckpointError, load_checkpoint, load_model
-from e2e_course.dataset import DatasetError
-from e2e_course.models import vgg19_features
-from e2e_course.preprocess import PreprocessConfig, preprocess
-from e2e_course.train import TrainError, train
-from e2e_course.weights import WeightsMissing, random_init
+from e2e_course.learn.checkpoint import CheckpointError, load_checkpoint, load_model
+from e2e_course.data.dataset import DatasetError
+from e2e_course.learn.models import vgg19_features
+from e2e_course.data.preprocess import PreprocessConfig, preprocess
+from e2e_course.learn.train import TrainError, train
+from e2e_course.learn.weights import WeightsMissing, random_init
 
-pytestmark = pytest.mark.filterwarnings("ignore::e2e_course.weights.RandomInitWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::e2e_course.learn.weights.RandomInitWarning")
 
 
 def make_dataset(root, episodes, steps):
@@ -46,7 +46,7 @@ def test_pilotnet_learns_and_writes_the_run(data, tmp_path):
     model, meta = load_model(r.best_checkpoint)
     assert meta["epoch"] == r.best_epoch and meta["val_loss"] == pytest.approx(r.best_val_loss)
     assert meta["frame_shape"] == [66, 232, 3] and meta["backend"] == "highway"
-    from e2e_course.dataset import open_dataset
+    from e2e_course.data.dataset import open_dataset
     frame = open_dataset(data).frame(0)
     with torch.no_grad():
         y = model(preprocess(frame, PreprocessConfig.from_dict(meta["preprocess"]))[None])

@@ -5,14 +5,14 @@ import pytest
 import torch
 from fakes import LearnableBackend, record_labelled
 
-from e2e_course.backends.highway import HighwayBackend
-from e2e_course.checkpoint import CheckpointError, load_checkpoint, load_model, save_checkpoint
-from e2e_course.dataset import open_dataset
-from e2e_course.drivers.model import ModelDriver
-from e2e_course.features import cache_key
-from e2e_course.models import build_model
-from e2e_course.preprocess import default_config
-from e2e_course.train import train
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.learn.checkpoint import CheckpointError, load_checkpoint, load_model, save_checkpoint
+from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.drivers.model import ModelDriver
+from e2e_course.learn.features import cache_key
+from e2e_course.learn.models import build_model
+from e2e_course.data.preprocess import default_config
+from e2e_course.learn.train import train
 
 FAST = dict(preset="quick", batch_size=16, progress=False, log=None, patience=10)
 
@@ -54,7 +54,7 @@ def test_transfer_checkpoints_keep_the_head_and_rebuild_the_backbone(lite, tmp_p
     assert lite.best_checkpoint.stat().st_size < 10 * 1024 * 1024
     model, meta = load_model(lite.best_checkpoint)
     fresh = build_model("efficientnet_lite0")
-    from e2e_course.weights import load_backbone_weights
+    from e2e_course.learn.weights import load_backbone_weights
     load_backbone_weights(fresh)
     assert all(torch.equal(a, b) for a, b in zip(model.features.state_dict().values(),
                                                   fresh.features.state_dict().values()))

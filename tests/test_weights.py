@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from e2e_course import cli
-from e2e_course.models import vgg19_features
-from e2e_course.weights import (
+from e2e_course.learn.models import vgg19_features
+from e2e_course.learn.weights import (
     RandomInitWarning,
     WeightsError,
     WeightsMissing,

@@ -34,8 +34,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..collect import collect
-    from ..evaluate import load_scenario_config
+    from ..record.collect import collect
+    from ..evaluation.metrics import load_scenario_config
     r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
                 label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
                 side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions,

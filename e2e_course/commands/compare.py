@@ -12,7 +12,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..stats import StatsError, compare_runs
+    from ..evaluation.stats import StatsError, compare_runs
     a, b = _as_suite(_load(args.a), args.a), _as_suite(_load(args.b), args.b)
     levels_a, levels_b = _levels(a), _levels(b)
     if set(levels_a) != set(levels_b):
@@ -30,7 +30,7 @@ def _load(path) -> dict:
     import json
     from pathlib import Path
 
-    from ..stats import StatsError
+    from ..evaluation.stats import StatsError
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -55,7 +55,7 @@ def _levels(result: dict) -> dict:
 
 
 def _driver(level_result: dict, name, path) -> tuple[dict, str]:
-    from ..stats import StatsError
+    from ..evaluation.stats import StatsError
     drivers = level_result.get("drivers", {})
     if name is None:
         if not drivers:

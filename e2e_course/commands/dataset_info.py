@@ -7,6 +7,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..dataset import dataset_info
+    from ..data.summary import dataset_info
     print(dataset_info(args.dir))
     return 0

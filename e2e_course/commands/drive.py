@@ -28,8 +28,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..drivers.model import ModelDriver
-    from ..evaluate import load_scenario_config
+    from ..drive.drivers.model import ModelDriver
+    from ..evaluation.metrics import load_scenario_config
     from ..presets import get_preset
     preset = get_preset(args.preset)
     args.duration = args.duration or preset.eval_seconds
@@ -42,7 +42,7 @@ def run(args) -> int:
         getattr(person, "close", lambda: None)()
         raise
     if person is not None:
-        from ..drivers.supervised import SupervisedDriver
+        from ..drive.drivers.supervised import SupervisedDriver
         driver = SupervisedDriver(driver, person, rule)
     try:
         return _drive(args, driver, backend)
@@ -52,17 +52,17 @@ def run(args) -> int:
 
 
 def open_backend(args, driver, scenario: dict, person=None):
-    from ..backends import make_backend
+    from ..drive.backends import make_backend
     if args.backend == "gta":
         return gta_backend(args, driver.meta, person)
     return make_backend("highway", scenario={**scenario, "duration": args.duration + 5}, view=args.view)
 
 
 def _drive(args, driver, backend) -> int:
-    from ..evaluate import TraceObserver, episode_metrics
-    from ..loop import run_episode
+    from ..evaluation.metrics import TraceObserver, episode_metrics
+    from ..drive.loop import run_episode
     from ..presets import EVAL_SEED_BASE
-    from ..video import VideoObserver, save_video
+    from ..drive.video import VideoObserver, save_video
     observers = [TraceObserver()]
     saliency = saliency_overlay(args, driver)
     if args.video:
@@ -105,7 +105,7 @@ def saliency_overlay(args, driver):
     if method is None:
         return None
     from ..errors import CourseError
-    from ..saliency import Explainer, check_method
+    from ..explain.maps import Explainer, check_method
     check_method(method, "--saliency")
     if not args.video:
         raise CourseError("--saliency draws the map on the video: add --video out.gif (or out.mp4)")
@@ -158,7 +158,7 @@ def capture_size_note(meta: dict, backend) -> str | None:
 def gta_backend(args, meta: dict, person=None, **inject):
     """The game at the learned size; a person's pad supervises (in the backend, or, with
     ``person``, through the supervised driver that records the takeovers)."""
-    from ..backends import make_backend
+    from ..drive.backends import make_backend
     options = gta_capture_options(meta, args)
     reader = inject.pop("human", None) or getattr(person, "reader", None)
     if reader is None:
@@ -185,26 +185,26 @@ def add_takeover_arguments(p) -> None:
 
 def make_supervisor(args):
     """``(person driver, takeover rule)`` for ``--supervisor``."""
-    from ..drivers.supervised import ExpertTakeover, InputTakeover
+    from ..drive.drivers.supervised import ExpertTakeover, InputTakeover
     from ..errors import CourseError
     kind = args.supervisor or ("pad" if args.backend == "gta" else "keyboard")
     if kind in ("expert", "keyboard") and args.backend == "gta":
         raise CourseError(f"--supervisor {kind} cannot watch the game: in GTA V a person supervises with the pad "
                           "(--supervisor pad)")
     if kind == "expert":
-        from ..drivers.expert import ExpertDriver
+        from ..drive.drivers.expert import ExpertDriver
         return ExpertDriver(mix="100,0,0", seed=args.seed), ExpertTakeover()
     if kind == "keyboard":
-        from ..drivers.keyboard import KeyboardDriver
+        from ..drive.drivers.keyboard import KeyboardDriver
         return KeyboardDriver(), InputTakeover()
-    from ..drivers.gamepad import GamepadDriver
+    from ..drive.drivers.gamepad import GamepadDriver
     return GamepadDriver(), InputTakeover()
 
 
 def takeover_recorder(args, backend, driver):
     if not args.record_takeovers:
         return None
-    from ..record_human import TakeoverRecorder
+    from ..record.human import TakeoverRecorder
     settings = {"supervisor": args.supervisor or ("pad" if args.backend == "gta" else "keyboard"),
                 "rule": driver.rule.describe(), "checkpoint": str(args.checkpoint)}
     return TakeoverRecorder(args.record_takeovers, backend, settings)

@@ -29,19 +29,19 @@ def add_arguments(p) -> None:
 
 
 def make_driver(args):
-    from ..benchmark import make_driver as from_spec
+    from ..evaluation.benchmark import make_driver as from_spec
     return from_spec(driver_spec(args))
 
 
 def driver_spec(args) -> dict:
-    from ..benchmark import CONSTANT, EXPERT, model_spec
+    from ..evaluation.benchmark import CONSTANT, EXPERT, model_spec
     if args.checkpoint:
         return model_spec(args.checkpoint, args.gain, args.throttle_cap)
     return EXPERT if args.driver == "expert" else {**CONSTANT, "throttle": args.constant_throttle}
 
 
 def summary_line(name: str, m: dict) -> str:
-    from ..stats import summarise
+    from ..evaluation.stats import summarise
     s = summarise(m)
     return (f"{name:18s} episodes {m['episodes']:3d} | median time to failure {s['median_time_to_failure_s']} | "
             f"autonomy {s['autonomy_percent']} | collisions {m['collisions']:3d} departures {m['lane_departures']:3d}"
@@ -51,7 +51,7 @@ def summary_line(name: str, m: dict) -> str:
 def run(args) -> int:
     from pathlib import Path
 
-    from ..evaluate import finite_json
+    from ..evaluation.metrics import finite_json
     from ..files import atomic_write_json
     from ..presets import get_preset
     preset = get_preset(args.preset, eval_episodes=args.episodes, eval_seconds=args.duration)
@@ -64,7 +64,7 @@ def run(args) -> int:
 
 
 def run_suite(args, preset) -> dict:
-    from ..benchmark import run_suite as suite
+    from ..evaluation.benchmark import run_suite as suite
     if args.scenario_config:
         raise SystemExit("e2e-course evaluate: error: --suite runs the levels' own scenarios; "
                          "leave out --scenario-config (or evaluate one scenario without --suite)")
@@ -79,8 +79,8 @@ def run_suite(args, preset) -> dict:
 def run_scenario(args, preset) -> dict:
     import json
 
-    from ..backends import make_backend
-    from ..evaluate import evaluate, load_scenario_config
+    from ..drive.backends import make_backend
+    from ..evaluation.metrics import evaluate, load_scenario_config
     scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
     duration = scenario.pop("duration", None) if not args.duration else None
     duration = args.duration or duration or preset.eval_seconds
@@ -99,6 +99,6 @@ def run_scenario(args, preset) -> dict:
 
 def _name(args) -> str:
     if args.checkpoint:
-        from ..checkpoint import load_checkpoint
+        from ..learn.checkpoint import load_checkpoint
         return load_checkpoint(args.checkpoint)["meta"]["model_kind"]
     return args.driver

@@ -32,12 +32,12 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..checkpoint import load_checkpoint
-    from ..saliency import check_method, check_output
+    from ..learn.checkpoint import load_checkpoint
+    from ..explain.maps import check_method, check_output
     check_method(args.method)
     check_output(args.output)
     if args.frames < 1:
-        from ..explain import ExplainError
+        from ..explain.methods import ExplainError
         raise ExplainError(f"--frames must be at least 1, got {args.frames}")
     obj = load_checkpoint(args.checkpoint)
     dataset = open_matching_dataset(args.data, obj["meta"], args.checkpoint) if args.data else None
@@ -46,8 +46,8 @@ def run(args) -> int:
 
 def open_matching_dataset(folder, meta: dict, checkpoint):
     """The dataset at ``folder``, refused (naming both) unless its view and frame size are the checkpoint's."""
-    from ..dataset import dataset_view, open_dataset
-    from ..explain import ExplainError
+    from ..data.dataset import dataset_view, open_dataset
+    from ..explain.methods import ExplainError
     ds = open_dataset(folder)
     view, shape = dataset_view(ds.manifest), tuple(ds.frame_shape)
     want_view, want_shape = meta.get("view"), tuple(meta.get("frame_shape") or shape)
@@ -59,8 +59,8 @@ def open_matching_dataset(folder, meta: dict, checkpoint):
 
 def frames_for(args, meta: dict, dataset):
     """The frames to explain: picked from ``dataset``, or rendered while the expert drives."""
-    from ..explain import ExplainError
-    from ..saliency import GROUPS, drive_expert, frames_from_dataset
+    from ..explain.methods import ExplainError
+    from ..explain.maps import GROUPS, drive_expert, frames_from_dataset
     if dataset is not None:
         return frames_from_dataset(dataset, args.frames)
     if meta.get("backend", "highway") != "highway":
@@ -74,11 +74,11 @@ def frames_for(args, meta: dict, dataset):
 def explain(args, obj: dict, dataset) -> int:
     import cv2
 
-    from ..checkpoint import model_from_checkpoint
-    from ..explain import randomization_check
+    from ..learn.checkpoint import model_from_checkpoint
+    from ..explain.methods import randomization_check
     from ..files import atomic_write_json
-    from ..preprocess import PreprocessConfig
-    from ..saliency import METHOD_LABELS, SHARE_CLASSES, Explainer, class_shares, plot_maps
+    from ..data.preprocess import PreprocessConfig
+    from ..explain.maps import METHOD_LABELS, SHARE_CLASSES, Explainer, class_shares, plot_maps
     meta, t0 = obj["meta"], time.perf_counter()
     kind = meta["model_kind"]
     ex = Explainer(model_from_checkpoint(obj, args.checkpoint), PreprocessConfig.from_dict(meta["preprocess"]),

@@ -13,7 +13,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..weights import cache_path, fetch_weights
+    from ..learn.weights import cache_path, fetch_weights
     dest = args.dest or cache_path()
     if dest == cache_path() and cache_path().is_file():
         print(f"already cached: {dest}")

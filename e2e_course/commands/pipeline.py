@@ -26,7 +26,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..pipeline import run_pipeline
+    from ..experiments.pipeline import run_pipeline
     from ..presets import get_preset
     preset = get_preset(args.preset)
     run_pipeline(args.out or f"runs/{preset.name}", preset=preset, seed=args.seed, weights=args.weights,
@@ -37,7 +37,7 @@ def run(args) -> int:
 
 
 def _ways(text: str) -> tuple:
-    from ..iterate import WAYS
+    from ..experiments.iterations import WAYS
     ways = tuple(w.strip() for w in text.split(",") if w.strip())
     bad = [w for w in ways if w not in WAYS]
     if bad or not ways:

@@ -48,20 +48,20 @@ def driver_kind(args) -> str:
 def make_driver(kind: str, mapping_path=None):
     """The person's driver (tests replace this to inject scripted keys or a fake pad)."""
     if kind == "keyboard":
-        from ..drivers.keyboard import KeyboardDriver
+        from ..drive.drivers.keyboard import KeyboardDriver
         return KeyboardDriver()
-    from ..drivers.gamepad import GamepadDriver
+    from ..drive.drivers.gamepad import GamepadDriver
     from ..gta.gamepad import GamepadReader, PadMapping
     mapping = PadMapping.load_or_default(mapping_path) if mapping_path else PadMapping.load_or_default()
     return GamepadDriver(GamepadReader(mapping))
 
 
 def make_world(args, driver):
-    from ..backends import make_backend
+    from ..drive.backends import make_backend
     if args.backend == "gta":
         return make_backend("gta", fps=args.fps, resize=parse_size(args.resize), human=getattr(driver, "reader", None),
                             **capture_target(args.window, args.region))
-    from ..evaluate import load_scenario_config
+    from ..evaluation.metrics import load_scenario_config
     scenario = load_scenario_config(args.scenario_config)
     if args.minutes:
         scenario = {**scenario, "duration": args.minutes * 60 + 5}
@@ -69,7 +69,7 @@ def make_world(args, driver):
 
 
 def run(args) -> int:
-    from ..record_human import record_human
+    from ..record.human import record_human
     kind = driver_kind(args)
     parse_size(args.resize)                   # a bad --resize fails before a window or pad opens
     driver = make_driver(kind, args.mapping)
@@ -93,7 +93,7 @@ def run(args) -> int:
 
 def _help_line(kind: str, driver) -> str:
     if kind == "keyboard":
-        from ..drivers.keyboard import HELP
+        from ..drive.drivers.keyboard import HELP
         return f"keyboard driving: {HELP} (0 = untagged 'human')"
     m = driver.reader.mapping
     return (f"pad driving ({driver.reader.describe().split(':')[0]}): tags {m.tag_legend()}; pause button "

@@ -1,7 +1,7 @@
 """``e2e-course train``: train PilotNet or a transfer model on a dataset (notebook 03)."""
 from __future__ import annotations
 
-from ..models import MODEL_KINDS
+from ..learn.models import MODEL_KINDS
 from .common import add_preset, add_progress
 
 
@@ -32,8 +32,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import warnings
 
-    from ..train import train
-    from ..weights import RandomInitWarning
+    from ..learn.train import train
+    from ..learn.weights import RandomInitWarning
     warnings.simplefilter("always", RandomInitWarning)
     r = train(args.data, args.model, args.out, preset=args.preset, epochs=args.epochs, batch_size=args.batch_size,
               resume=args.resume, weights=args.weights, allow_random_init=args.allow_random_init, lr=args.lr,

@@ -17,7 +17,7 @@ def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
     """Exercise 1: the rows ``top:bottom`` the course's crop keeps from a 200x88 dashcam frame
     whose camera is pitched ``pitch_deg`` down (everything else default): from 6 rows above the
     first all-ground row to the bottom of the frame."""
-    from ..camera import Camera
+    from ..sim.camera import Camera
     t, b = integer(top), integer(bottom)
     if t is None or b is None:
         return verdict(False, "", "give two whole row numbers, e.g. check_crop_rows(22, 88)")
@@ -43,7 +43,7 @@ def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
 def check_flip_axes(dashcam_axis, heading_axis) -> bool:
     """Exercise 2: the numpy axis ``flip`` mirrors for a dashcam frame and for a top-down
     ``heading`` frame (0 = rows, 1 = columns)."""
-    from ..augment import lateral_axis
+    from ..data.augment import lateral_axis
     d, h = integer(dashcam_axis), integer(heading_axis)
     if d is None or h is None:
         return verdict(False, "", "give two axes, each 0 (rows) or 1 (columns)")
@@ -61,8 +61,8 @@ def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
     """Exercise 3: how many frame indices ``balance`` returns for the dataset at ``data`` (default:
     the run folder's ``runs/<preset>/data``, which notebook 01 records) with ``config`` (default:
     histogram-bin balancing, ``BalanceConfig(hist_bins=21)``) and ``seed``."""
-    from ..balance import BalanceConfig, balance_dataset
-    from ..dataset import DatasetError, open_dataset
+    from ..data.balance import BalanceConfig, balance_dataset
+    from ..data.dataset import DatasetError, open_dataset
     from ..notebook import run_folder, shown
     count = integer(n)
     if count is None:
@@ -91,8 +91,8 @@ def dusk_factor(seed: int = 0) -> float:
     rendered at dusk, at the first frame of ``seed`` (the same instant rendered twice)."""
     import numpy as np
 
-    from ..backends.highway import HighwayBackend
-    from ..preprocess import default_config
+    from ..drive.backends.highway import HighwayBackend
+    from ..data.preprocess import default_config
     means = []
     for lighting in ("day", "dusk"):
         backend = HighwayBackend(scenario={"lighting": lighting})

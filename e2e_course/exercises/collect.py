@@ -15,7 +15,7 @@ def check_failure_limits(limits, lanes: int = 3, width: float = 3.5, car_width: 
     """Exercise 1: ``{lane: (left, right)}``, the lateral offsets (m from the lane centre, + right)
     at which the failure rule fires in every lane of a road with ``lanes`` lanes of ``width`` m
     (default: the benchmark's ``unseen`` level, 3 lanes of 3.5 m) for a ``car_width`` m car."""
-    from ..figures import lane_limits
+    from ..report.figures import lane_limits
     if not isinstance(limits, dict) or set(limits) != set(range(lanes)):
         return verdict(False, "", f"give a dict with one (left, right) pair for each lane 0..{lanes - 1}")
     given = {k: pair(v) for k, v in limits.items()}
@@ -42,7 +42,7 @@ def check_failure_limits(limits, lanes: int = 3, width: float = 3.5, car_width: 
 def check_projection(pixel, point=EXERCISE_POINT) -> bool:
     """Exercise 2: the pixel (u = column, v = row) at which the default dashcam sees ``point``
     (car frame, m: ahead, right, up); tolerance half a pixel."""
-    from ..camera import Camera
+    from ..sim.camera import Camera
     cam = Camera()
     uv = pair(pixel)
     if uv is None:
@@ -73,7 +73,7 @@ def _pixel(cam, point) -> tuple[float, float]:
 def check_side_label(correction, shift_m: float = 0.5, speed: float = 20.0) -> bool:
     """Exercise 3: the steering correction (paper units) that ``side_camera_label`` adds for a
     camera ``shift_m`` m to the right of the car at ``speed`` m/s; tolerance 0.2."""
-    from ..collect import side_camera_label
+    from ..record.collect import side_camera_label
     from ..controls import Controls
     c = number(correction)
     if c is None:

@@ -66,7 +66,7 @@ def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str 
     """Exercise 2: is ``metric`` of driver ``b`` measurably different from driver ``a`` on ``level``
     (paired on the same seeds, 95 % interval excluding 0)? ``answer``: True or False. Reads
     ``eval/<level>/<driver>.json`` of the run folder (``run_suite`` writes them)."""
-    from ..stats import StatsError, compare_runs
+    from ..evaluation.stats import StatsError, compare_runs
     if run is None:
         from ..notebook import course_root
         from ..presets import get_preset
@@ -96,7 +96,7 @@ def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str 
 def check_dagger_round(beta, expert_steps, labels_by, round_: int = 2, steps: int = 1000) -> bool:
     """Exercise 3: in DAgger round ``round_``, the probability that a step executes the expert's
     controls, about how many of ``steps`` steps that is, and who labels the recorded frames."""
-    from ..drivers.dagger import beta_schedule
+    from ..drive.drivers.dagger import beta_schedule
     b, n = number(beta), number(expert_steps)
     want = beta_schedule(round_)
     if b is None or n is None or not isinstance(labels_by, str):

@@ -79,7 +79,7 @@ def check_next_mix(mix, recorded=None, lane_departures: int = 5, collisions: int
     """Exercise 4: the strategy mix to record next (percent of lane_center, recovery, braking), after
     an evaluation with ``lane_departures`` and ``collisions``, starting from the ``recorded`` mix
     of your tagged recording (default the paper's 45/20/35)."""
-    from ..evaluate import propose_mix
+    from ..evaluation.metrics import propose_mix
     from ..presets import DEFAULT_MIX
     start = dict(recorded or DEFAULT_MIX)
     want, why = propose_mix({"lane_departures": lane_departures, "collisions": collisions}, start)
@@ -96,8 +96,8 @@ def check_next_mix(mix, recorded=None, lane_departures: int = 5, collisions: int
 def check_my_recording(path) -> bool:
     """Exercise 5: your own recording (``e2e-course record-human --out PATH``): a person's labels,
     and all three of the paper's strategies tagged."""
-    from ..dataset import DatasetError, open_dataset
-    from ..record_human import PAPER_STRATEGIES
+    from ..data.dataset import DatasetError, open_dataset
+    from ..record.human import PAPER_STRATEGIES
     try:
         ds = open_dataset(path)
     except DatasetError as exc:

@@ -19,7 +19,7 @@ def _env():
 
     import e2e_course  # noqa: F401  (registers the env)
 
-    from ..env import ENV_ID
+    from ..sim.env import ENV_ID
     return gym.make(ENV_ID, frames=False)
 
 
@@ -60,7 +60,7 @@ def check_start_lanes(lanes, seeds=range(6)) -> bool:
 
 def steady_speed(throttle: float) -> float:
     """The speed (m/s) at which the course's pedal law balances drag for a constant ``throttle``."""
-    from ..env import DRAG, ENGINE_ACC, SIM_CONFIG
+    from ..sim.env import DRAG, ENGINE_ACC, SIM_CONFIG
     top = SIM_CONFIG["action"]["speed_range"][1]
     if throttle <= 0:
         return 0.0

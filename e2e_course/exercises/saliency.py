@@ -52,8 +52,8 @@ def check_sky_share(share, class_map, config) -> bool:
     """Exercise 2: the fraction (0..1) of the *model input* that is sky, for one full-frame
     ``class_map`` (H, W) and the checkpoint's pre-processing ``config``: crop and resize the
     class map exactly as the frame (``crop_class_map``), then count."""
-    from ..dashcam import SKY
-    from ..explain import crop_class_map
+    from ..sim.dashcam import SKY
+    from ..explain.methods import crop_class_map
     v = number(share)
     if v is None:
         return verdict(False, "", "give one number between 0 and 1")

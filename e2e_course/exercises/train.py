@@ -30,13 +30,13 @@ def _close(a: float, b: float, rel: float, abs_: float = 0.0) -> bool:
 def check_mean_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
     """Exercise 1: the validation MSE of always predicting the training frames' mean label
     (normalised labels: steering / 100, throttle / 60; the MSE averages both outputs)."""
-    from ..pipeline import baseline_val_loss
+    from ..experiments.pipeline import baseline_val_loss
     v = number(value)
     if v is None:
         return verdict(False, "", "give one number, the validation MSE; start from "
                                   "y = ds.controls / [100, 60] and y[train_idx].mean(0)")
     try:
-        from ..dataset import open_dataset
+        from ..data.dataset import open_dataset
         ds = open_dataset(data if data is not None else _run_folder(preset) / "data")
         want = baseline_val_loss(ds, preset, seed)
     except Exception as exc:          # noqa: BLE001 (a check reports, it never raises)
@@ -45,7 +45,7 @@ def check_mean_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
     if _close(v, want, 1e-3, 1e-6):
         return verdict(True, f"{want:.4f}: every model of the notebook must score below it", "")
     from ..controls import STEERING_MAX, THROTTLE_MAX
-    from ..train import TrainConfig, prepare_indices
+    from ..learn.train import TrainConfig, prepare_indices
     train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
     raw = ds.controls
     y = raw / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)
@@ -63,7 +63,7 @@ def check_mean_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
 
 
 def head_parameters(in_features: int, hidden=(256, 64)) -> int:
-    """Trainable parameters of a :class:`~e2e_course.models.TransferHead` (Linear layers only)."""
+    """Trainable parameters of a :class:`~e2e_course.learn.models.TransferHead` (Linear layers only)."""
     n, total = in_features, 0
     for h in (*hidden, 2):
         total += n * h + h
@@ -73,7 +73,7 @@ def head_parameters(in_features: int, hidden=(256, 64)) -> int:
 
 def check_head_parameters(count, kind: str = "efficientnet_lite0", hidden=(128,)) -> bool:
     """Exercise 2: the trainable parameters of ``kind``'s head with hidden layers ``hidden``."""
-    from ..models import INPUT_SHAPE, backbone, build_model, count_parameters, feature_shape
+    from ..learn.models import INPUT_SHAPE, backbone, build_model, count_parameters, feature_shape
     n = number(count)
     if n is None:
         return verdict(False, "", "give one whole number; the head is Linear(features, 128), ReLU, "
@@ -100,7 +100,7 @@ def check_time_to_reach(seconds, run_dir=None, target=None, preset=None) -> bool
     """Exercise 3: wall seconds until the run in ``run_dir`` (default the preset's
     EfficientNet-Lite0) first reached validation loss ``target`` (default: predict the mean),
     its one-time feature pass included."""
-    from ..report import time_to_reach
+    from ..report.run_report import time_to_reach
     s = number(seconds)
     if s is None:
         return verdict(False, "", "give one number of seconds: the feature pass, then each epoch's train and "
@@ -113,8 +113,8 @@ def check_time_to_reach(seconds, run_dir=None, target=None, preset=None) -> bool
     t = json.loads(done.read_text())
     if target is None:
         try:
-            from ..dataset import open_dataset
-            from ..pipeline import baseline_val_loss
+            from ..data.dataset import open_dataset
+            from ..experiments.pipeline import baseline_val_loss
             target = baseline_val_loss(open_dataset(run_dir.parent / "data"), preset, 0)
         except Exception as exc:      # noqa: BLE001
             return verdict(False, "", f"cannot compute the predict-the-mean loss ({type(exc).__name__}); "

@@ -1,0 +1,53 @@
+"""Drivers turn observations into controls (notebook 01: expert; 04: model; 05: gamepad)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..backends.base import Observation
+from ...controls import Controls
+from ...presets import CONSTANT_THROTTLE
+
+
+@dataclass
+class DriverOutput:
+    """What a driver decided this step.
+
+    ``controls`` go to the car. ``label`` is what a recorder stores as the training target
+    when it differs from what was executed (the expert's corrective steering during an
+    intended drift); ``None`` means "the executed controls are the label".
+    """
+
+    controls: Controls
+    strategy: str = "lane_center"
+    label: Controls | None = None
+    stop: bool = False           # the driver wants the episode to end (quit button, NaN model)
+    failure: bool = False        # ...and that counts as a failure of the driver (NaN model output)
+
+    @property
+    def target(self) -> Controls:
+        return self.label if self.label is not None else self.controls
+
+
+class Driver:
+    """Base class: override :meth:`act`; :meth:`reset` is called at every episode start."""
+
+    name = "driver"
+
+    def reset(self, seed: int | None = None, backend=None) -> None:
+        pass
+
+    def act(self, obs: Observation) -> DriverOutput:
+        raise NotImplementedError
+
+
+class ConstantDriver(Driver):
+    """Always the same controls: the evaluation baseline that shows what "no skill" scores.
+    The default throttle (23) holds about 25 m/s on the highway backend, like the expert."""
+
+    name = "constant"
+
+    def __init__(self, steering: float = 0.0, throttle: float = CONSTANT_THROTTLE):
+        self.controls = Controls(steering, throttle)
+
+    def act(self, obs: Observation) -> DriverOutput:
+        return DriverOutput(self.controls, strategy="model")

@@ -1,0 +1,99 @@
+"""The trained model as a driver (notebook 04; the GTA V loop of notebook 05 uses it too).
+
+It pre-processes every frame with the checkpoint's own configuration, predicts normalised
+[steering, throttle], scales to paper units, multiplies steering by ``steering_gain`` (the
+paper's 1.5) and caps throttle at ``throttle_cap`` of full (the paper's 60 %). A prediction
+that is not finite brakes fully and ends the episode as a failure instead of crashing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from ...controls import FULL_BRAKE, STEERING_MAX, THROTTLE_MAX, Controls
+from ...errors import CourseError
+from ...presets import STEERING_GAIN, THROTTLE_CAP
+from .base import Driver, DriverOutput
+
+
+class ModelMismatchError(CourseError, ValueError):
+    """A checkpoint that cannot drive this backend (pre-processing or frame size)."""
+
+
+class ModelDriver(Driver):
+    name = "model"
+
+    def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
+                 model=None, meta=None, cpu_threads: int | None = None):
+        from ...learn.checkpoint import load_model
+        from ...data.preprocess import PreprocessConfig
+        if model is None:
+            from ...learn.device import pick_device
+            device = pick_device(device)
+            model, meta = load_model(checkpoint, device=device)
+        if not 0 < throttle_cap <= 1:
+            raise ValueError(f"throttle_cap is a fraction of full throttle in (0, 1], got {throttle_cap}")
+        self.model, self.meta = model.eval(), meta
+        self.device = next(model.parameters()).device
+        self.config = PreprocessConfig.from_dict(meta["preprocess"])
+        self.kind = meta["model_kind"]
+        self.name = self.kind
+        self.steering_gain, self.throttle_cap = float(steering_gain), float(throttle_cap)
+        self.last_raw = (math.nan, math.nan)
+        # At batch 1 PilotNet and EfficientNet-Lite0 gain little from more threads, and OpenMP threads
+        # that spin while the simulator (or anything else) holds a core slowed PilotNet 10-100x; VGG-19
+        # is big enough to profit from every core (bench/drive.py). None: 1 thread for the first two,
+        # torch's own for VGG-19.
+        self.cpu_threads = cpu_threads if cpu_threads is not None else (0 if self.kind == "vgg19" else 1)
+
+    def check_backend(self, backend) -> None:
+        """Fail before driving if this checkpoint cannot take the backend's frames: another view,
+        another frame size or backend, or a crop that does not fit."""
+        from ...data.preprocess import PreprocessError, preprocess
+        trained_view, view = self.meta.get("view"), getattr(backend, "view", None)
+        if trained_view is not None and view is not None and trained_view != view:
+            raise ModelMismatchError(f"checkpoint was trained on the {trained_view!r} view, the backend shows "
+                                     f"{view!r}; drive with --view {trained_view} or train on {view} frames")
+        trained = self.meta.get("frame_shape")
+        if trained is not None and tuple(trained) != tuple(backend.frame_shape):
+            raise ModelMismatchError(f"checkpoint was trained on frames {tuple(trained)}, backend "
+                                     f"{backend.name!r} makes {tuple(backend.frame_shape)}")
+        trained_backend = self.meta.get("backend")
+        if trained_backend is not None and trained_backend != backend.name:
+            raise ModelMismatchError(f"checkpoint was trained on {trained_backend!r} data, not {backend.name!r}")
+        try:
+            preprocess(np.zeros(backend.frame_shape, np.uint8), self.config)
+        except PreprocessError as exc:
+            raise ModelMismatchError(f"checkpoint pre-processing does not fit {backend.name!r} frames "
+                                     f"{tuple(backend.frame_shape)}: {exc}") from None
+
+    def reset(self, seed=None, backend=None) -> None:
+        if backend is not None:
+            self.check_backend(backend)
+
+    def controls_from_prediction(self, steering_norm: float, throttle_norm: float) -> DriverOutput:
+        """Gain, cap and clipping applied to one normalised prediction (tested on its own)."""
+        if not (math.isfinite(steering_norm) and math.isfinite(throttle_norm)):
+            return DriverOutput(FULL_BRAKE, strategy="model", stop=True, failure=True)
+        steering = steering_norm * STEERING_MAX * self.steering_gain
+        throttle = min(throttle_norm * THROTTLE_MAX, self.throttle_cap * THROTTLE_MAX)
+        return DriverOutput(Controls.clipped(steering, throttle), strategy="model")
+
+    @torch.inference_mode()
+    def predict(self, frame: np.ndarray) -> tuple[float, float]:
+        from ...data.preprocess import preprocess
+        x = preprocess(frame, self.config)[None].to(self.device)
+        threads = torch.get_num_threads()
+        if self.device.type == "cpu" and self.cpu_threads:
+            torch.set_num_threads(self.cpu_threads)
+        try:
+            y = self.model(x)[0].float().cpu().numpy()
+        finally:
+            torch.set_num_threads(threads)
+        return float(y[0]), float(y[1])
+
+    def act(self, obs) -> DriverOutput:
+        self.last_raw = self.predict(obs.frame)
+        return self.controls_from_prediction(*self.last_raw)

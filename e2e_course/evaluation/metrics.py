@@ -1,0 +1,263 @@
+"""Closed-loop evaluation: drive N held-out episodes and score them (notebook 04).
+
+The metrics follow the paper (Fig. 9: time driven before going completely out of the lane
+or hitting a vehicle) and NVIDIA's PilotNet paper (autonomy: every failure is an
+intervention that costs 6 s; ``(1 - interventions * 6 / elapsed) * 100``). Each episode
+runs with ``on_failure="reset"``: the car is put back on its lane centre and drives on, so
+one run gives both the time to the first failure and the autonomy over the whole episode.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..drive.loop import EpisodeSummary, Observer, run_episode
+from ..presets import EVAL_SEED_BASE, INTERVENTION_COST_S
+from ..sim.road import ScenarioError, check_scenario
+
+METRIC_KEYS = ("episodes", "mean_time_to_failure_s", "median_time_to_failure_s", "autonomy_percent",
+               "collisions", "lane_departures", "mean_abs_lateral_offset_m", "fps", "model_latency_ms_p50")
+
+
+class TraceObserver(Observer):
+    """Per-step traces of one episode: time, lateral offset, speed, steering, throttle, failure, lane."""
+
+    def __init__(self):
+        self.rows: list[tuple] = []
+
+    def episode_start(self, summary, obs) -> None:
+        self.rows = []
+
+    def step(self, obs, decision, next_obs) -> None:
+        s = next_obs.status
+        self.rows.append((s.time, np.nan if s.lateral_offset is None else s.lateral_offset, s.speed,
+                          decision.controls.steering, decision.controls.throttle,
+                          float(s.collided or s.out_of_lane), -1 if s.lane_index is None else s.lane_index))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        a = np.array(self.rows, float).reshape(-1, 7)
+        return dict(zip(("time", "lateral_offset", "speed", "steering", "throttle", "failure", "lane"), a.T))
+
+
+def autonomy_percent(interventions: int, elapsed_s: float, cost_s: float = INTERVENTION_COST_S) -> float:
+    """PilotNet's autonomy: ``(1 - interventions * cost / elapsed) * 100``, floored at 0."""
+    if elapsed_s <= 0:
+        return 0.0
+    return max(0.0, (1.0 - interventions * cost_s / elapsed_s) * 100.0)
+
+
+@dataclass
+class EpisodeMetrics:
+    seed: int
+    duration_s: float
+    time_to_failure_s: float       # the first failure, or the whole episode if none
+    failed: bool
+    distance_m: float
+    collisions: int
+    lane_departures: int
+    driver_failures: int
+    autonomy_percent: float
+    mean_abs_lateral_offset_m: float
+    mean_speed_mps: float
+    fps: float
+    latency_ms_p50: float
+    latency_ms_p95: float
+    failure_kinds: list = field(default_factory=list)
+
+
+def episode_metrics(summary: EpisodeSummary, trace: dict[str, np.ndarray]) -> EpisodeMetrics:
+    """Score one episode from its loop summary and traces (known answers in tests/test_evaluate.py)."""
+    first = summary.failure_times[0] if summary.failure_times else summary.time
+    lat = trace["lateral_offset"]
+    lat = lat[np.isfinite(lat)]
+    ms = np.asarray(summary.driver_ms, float)
+    return EpisodeMetrics(
+        seed=summary.seed, duration_s=summary.time, time_to_failure_s=float(first),
+        failed=bool(summary.failure_times), distance_m=summary.distance, collisions=summary.collisions,
+        lane_departures=summary.lane_departures, driver_failures=summary.driver_failures,
+        autonomy_percent=autonomy_percent(summary.failures, summary.time),
+        mean_abs_lateral_offset_m=float(np.abs(lat).mean()) if len(lat) else math.nan,
+        mean_speed_mps=float(trace["speed"].mean()) if len(trace["speed"]) else math.nan,
+        fps=summary.fps, latency_ms_p50=float(np.percentile(ms, 50)) if len(ms) else math.nan,
+        latency_ms_p95=float(np.percentile(ms, 95)) if len(ms) else math.nan,
+        failure_kinds=list(summary.failure_kinds))
+
+
+def aggregate(episodes: list[EpisodeMetrics]) -> dict:
+    """The per-driver table: means and medians over episodes plus the per-episode rows."""
+    ttf = np.array([e.time_to_failure_s for e in episodes])
+    elapsed = sum(e.duration_s for e in episodes)
+    failures = sum(e.collisions + e.lane_departures + e.driver_failures for e in episodes)
+    w = np.array([e.duration_s for e in episodes])
+
+    def wmean(name):
+        v = np.array([getattr(e, name) for e in episodes], float)
+        ok = np.isfinite(v) & (w > 0)
+        return float(np.average(v[ok], weights=w[ok])) if ok.any() else math.nan
+    lat_p50 = [e.latency_ms_p50 for e in episodes if math.isfinite(e.latency_ms_p50)]
+    lat_p95 = [e.latency_ms_p95 for e in episodes if math.isfinite(e.latency_ms_p95)]
+    return {
+        "episodes": len(episodes),
+        "mean_time_to_failure_s": float(ttf.mean()) if len(ttf) else math.nan,
+        "median_time_to_failure_s": float(np.median(ttf)) if len(ttf) else math.nan,
+        "episodes_without_failure": int(sum(not e.failed for e in episodes)),
+        "autonomy_percent": autonomy_percent(failures, elapsed),
+        "interventions": int(failures),
+        "collisions": int(sum(e.collisions for e in episodes)),
+        "lane_departures": int(sum(e.lane_departures for e in episodes)),
+        "driver_failures": int(sum(e.driver_failures for e in episodes)),
+        "failure_kinds": _count_kinds(episodes),
+        "elapsed_s": float(elapsed),
+        "distance_m": float(sum(e.distance_m for e in episodes)),
+        "mean_abs_lateral_offset_m": wmean("mean_abs_lateral_offset_m"),
+        "mean_speed_mps": wmean("mean_speed_mps"),
+        "fps": wmean("fps"),
+        "model_latency_ms_p50": float(np.median(lat_p50)) if lat_p50 else math.nan,
+        "model_latency_ms_p95": float(np.median(lat_p95)) if lat_p95 else math.nan,
+        "per_episode": [asdict(e) for e in episodes],
+    }
+
+
+def _count_kinds(episodes) -> dict:
+    kinds: dict = {}
+    for e in episodes:
+        for k in e.failure_kinds:
+            kinds[k] = kinds.get(k, 0) + 1
+    return dict(sorted(kinds.items()))
+
+
+class FailureGallery(Observer):
+    """Keeps the last ``seconds`` of frames and controls, and for each failure saves a strip of
+    ``frames`` of them (controls drawn, the failure's kind in the title) as a PNG under ``out``
+    (at most ``limit`` per gallery). ``saliency`` (frame -> RGB overlay) adds a second row with
+    the model's saliency map of the same frames (notebook 06)."""
+
+    def __init__(self, out, name: str, fps: float, seconds: float = 2.0, frames: int = 6, limit: int = 12,
+                 saliency=None):
+        from collections import deque
+        self.out, self.name, self.frames, self.limit, self.saliency = Path(out), name, frames, limit, saliency
+        self.recent = deque(maxlen=max(1, int(round(seconds * fps))))
+        self.saved: list[dict] = []
+        self.seed = None
+
+    def episode_start(self, summary, obs) -> None:
+        self.recent.clear()
+        self.seed = summary.seed
+
+    def step(self, obs, decision, next_obs) -> None:
+        self.recent.append((obs.frame, decision.controls))
+        s = next_obs.status
+        if (s.collided or s.out_of_lane) and len(self.saved) < self.limit:
+            kind = s.failure_kind or "failure"
+            path = self.out / f"{self.name}-seed{self.seed}-t{s.time:05.1f}.png"
+            save_strip(path, list(self.recent), self.frames, f"{self.name}: {kind} at {s.time:.1f} s (seed {self.seed})",
+                       self.saliency)
+            self.saved.append({"seed": self.seed, "time": s.time, "kind": kind, "image": path.name})
+
+
+def save_strip(path: Path, recent: list, n: int, title: str, saliency=None) -> Path:
+    """``n`` frames evenly spaced over ``recent`` [(frame, controls)], side by side, as one PNG."""
+    import cv2
+
+    from ..files import atomic_write_bytes
+    from ..drive.video import overlay
+    picks = [recent[int(i)] for i in np.linspace(0, len(recent) - 1, min(n, len(recent)))]
+    rows = [np.concatenate([overlay(f, c.steering, c.throttle, 2) for f, c in picks], axis=1)]
+    if saliency is not None:
+        rows.append(np.concatenate([cv2.resize(saliency(f), None, fx=2, fy=2) for f, _ in picks], axis=1))
+    img = np.concatenate(rows, axis=0)
+    banner = np.full((22, img.shape[1], 3), 30, np.uint8)
+    cv2.putText(banner, title, (4, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    img = np.concatenate([banner, img], axis=0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, png = cv2.imencode(".png", img[..., ::-1])
+    atomic_write_bytes(path, lambda f: f.write(png.tobytes()))
+    return path
+
+
+def finite_json(obj):
+    """``obj`` with NaN/inf floats replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
+def held_out_seeds(n: int, seed: int = EVAL_SEED_BASE) -> list[int]:
+    return list(range(seed, seed + n))
+
+
+def evaluate(driver, backend, episodes: int = 10, seed: int = EVAL_SEED_BASE, duration: float = 60.0,
+             observers=(), progress: bool = True, keep_traces: bool = False, desc: str | None = None) -> dict:
+    """Drive ``episodes`` episodes on seeds ``seed, seed+1, ...`` and return :func:`aggregate`'s dict
+    (plus ``traces`` per episode when ``keep_traces``)."""
+    trace = TraceObserver()
+    rows, traces = [], []
+    bar = tqdm(held_out_seeds(episodes, seed), desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
+               unit="episode", disable=not progress)
+    for k, s in enumerate(bar):
+        summary = run_episode(backend, driver, [trace, *observers], seed=s, episode=k, duration=duration,
+                              on_failure="reset")
+        arrays = trace.arrays()
+        rows.append(episode_metrics(summary, arrays))
+        if keep_traces:
+            traces.append(arrays)
+        bar.set_postfix(ttf=f"{rows[-1].time_to_failure_s:.0f}s", failures=summary.failures)
+    result = aggregate(rows)
+    if keep_traces:
+        result["traces"] = traces
+    return result
+
+
+def load_scenario_config(text_or_path, option: str = "--scenario-config") -> dict:
+    """``--scenario-config``: a JSON object (inline or a file) of scenario settings, each checked
+    by :func:`~e2e_course.sim.road.check_scenario`; errors name the option and the key."""
+    from pathlib import Path
+    if text_or_path is None:
+        return {}
+    if isinstance(text_or_path, dict):
+        return check_scenario(text_or_path, where=option)
+    text = str(text_or_path)
+    where = option
+    if not text.lstrip().startswith("{"):
+        path = Path(text)
+        if not path.is_file():
+            raise ScenarioError(f"{option}: {text}: no such file (expected a JSON file or an inline JSON object)")
+        text, where = path.read_text(), f"{option} {path}"
+    try:
+        cfg = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid JSON ({exc})") from None
+    return check_scenario(cfg, where=where)
+
+
+def propose_mix(metrics: dict, mix: dict, step: float = 10.0) -> tuple[dict, str]:
+    """The paper's iteration: which failure dominates, and a new strategy mix to collect with.
+
+    More ``recovery`` data when lane departures dominate, more ``braking`` data when
+    collisions do; the percentage points come from ``lane_center`` (kept at >= 20 %).
+    """
+    dep, col = metrics.get("lane_departures", 0), metrics.get("collisions", 0)
+    new = dict(mix)
+    if dep == 0 and col == 0:
+        return new, "no failures: keep the mix (try harder conditions with --scenario-config)"
+    target = "recovery" if dep >= col else "braking"
+    moved = min(step, max(new["lane_center"] - 20.0, 0.0))
+    if moved == 0:
+        other = "braking" if target == "recovery" else "recovery"
+        moved = min(step, max(new[other] - 10.0, 0.0))
+        new[other] -= moved
+    else:
+        new["lane_center"] -= moved
+    new[target] += moved
+    why = (f"lane departures ({dep}) dominate collisions ({col})" if target == "recovery"
+           else f"collisions ({col}) dominate lane departures ({dep})")
+    return new, f"{why}: move {moved:g} points to {target}"

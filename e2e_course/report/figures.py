@@ -1,0 +1,184 @@
+"""The course's figures, one helper each, shared by the notebooks and the pipeline's report.
+
+Loss curves (the paper's Fig. 8), time to failure and autonomy per benchmark level with 95 %
+intervals (its Fig. 9), closed-loop traces with the real failure thresholds, Fig. 9 over data
+iterations, the steering-bias diagnostic and learning curves. Models are named the way tables
+name them: "VGG-19 (random filters)" when its backbone had no ImageNet weights.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..plotting import pyplot
+
+COLOURS = {"pilotnet": "tab:blue", "efficientnet_lite0": "tab:purple", "vgg19": "tab:orange",
+           "expert": "tab:green", "constant": "tab:gray", "dagger": "tab:red", "mix": "tab:brown"}
+
+
+def display_name(name: str, pretrained: bool | None = True) -> str:
+    """"PilotNet", "EfficientNet-Lite0", "VGG-19 (random filters)", "expert", ..."""
+    from ..learn.models import DISPLAY_NAMES
+    base = DISPLAY_NAMES.get(name, name)
+    return base + (" (random filters)" if pretrained is False else "")
+
+
+def plot_loss_curves(histories: dict, baseline: float | None = None, labels: dict | None = None, axes=None):
+    """Training and validation loss per epoch, every model on the same axes (the paper's Fig. 8).
+    ``histories``: name -> history rows; ``baseline``: the "predict the mean" validation loss."""
+    plt = pyplot()
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.4), sharey=True)
+    labels = labels or {}
+    for name, rows in histories.items():
+        ep = [r["epoch"] for r in rows]
+        label, colour = labels.get(name, display_name(name)), COLOURS.get(name)
+        axes[0].plot(ep, [r["train_loss"] for r in rows], "o-", color=colour, label=label)
+        axes[1].plot(ep, [r["val_loss"] for r in rows], "s-", color=colour, label=label)
+    from matplotlib.ticker import MaxNLocator
+    for ax, title in zip(axes, ("training loss", "validation loss")):
+        if baseline is not None:
+            ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
+        ax.set(title=title, xlabel="epoch", ylabel="MSE (normalised)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend(fontsize=8)
+    axes[0].figure.tight_layout()
+    return axes[0].figure
+
+
+def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labels: dict | None = None, ax=None):
+    """Validation loss against wall-clock seconds, a transfer model's feature pass included."""
+    plt = pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 3.4))
+    labels, feature_seconds = labels or {}, feature_seconds or {}
+    for name, rows in histories.items():
+        t = feature_seconds.get(name, 0.0) + np.cumsum([r["train_seconds"] + r["val_seconds"] for r in rows])
+        ax.plot(t, [r["val_loss"] for r in rows], "o-", color=COLOURS.get(name), label=labels.get(name, display_name(name)))
+    ax.set(title="validation loss against time", xlabel="seconds (transfer: incl. the feature pass)", ylabel="MSE")
+    ax.legend(fontsize=8)
+    ax.figure.tight_layout()
+    return ax.figure
+
+
+def plot_suite(suite: dict, labels: dict | None = None, axes=None):
+    """Median time to failure and autonomy per level and driver, with 95 % bootstrap intervals."""
+    from ..evaluation.stats import summarise
+    plt = pyplot()
+    levels = list(suite["levels"])
+    drivers = list(next(iter(suite["levels"].values()))["drivers"])
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(max(9, 1.6 * len(levels) * 2), 3.6))
+    width, labels = 0.8 / max(len(drivers), 1), labels or {}
+    for k, name in enumerate(drivers):
+        for ax, key in zip(axes, ("median_time_to_failure_s", "autonomy_percent")):
+            ivs = [summarise(suite["levels"][lv]["drivers"][name])[key] for lv in levels]
+            est = np.array([i.estimate for i in ivs])
+            err = np.array([[i.estimate - i.low for i in ivs], [i.high - i.estimate for i in ivs]])
+            ax.bar(np.arange(len(levels)) + k * width, est, width, yerr=err, capsize=2, color=COLOURS.get(name),
+                   label=labels.get(name, display_name(name)))
+    duration = next(iter(suite["levels"].values()))["settings"]["duration_s"]
+    axes[0].axhline(duration, color="k", lw=0.8, ls=":")
+    for ax, title in zip(axes, ("median time to first failure (s)", "autonomy (%)")):
+        ax.set_xticks(np.arange(len(levels)) + 0.4 - width / 2, levels)
+        ax.set(title=title + ", 95 % intervals")
+    axes[1].set_ylim(0, 105)
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].figure.tight_layout()
+    return axes[0].figure
+
+
+def lane_limits(lane: int, lanes: int, width: float, car_width: float = 2.0) -> tuple[float, float]:
+    """(left, right) lateral offsets where the failure rule fires in ``lane``: the whole car past a
+    marking, ``(width + car) / 2``, or its centre off the road, ``width / 2``, in the outer lanes."""
+    inner = (width + car_width) / 2
+    return (-width / 2 if lane == 0 else -inner), (width / 2 if lane == lanes - 1 else inner)
+
+
+def plot_traces(traces: dict, lanes: int = 4, width: float = 4.0, labels: dict | None = None, axes=None):
+    """Lateral offset, steering and throttle over time for one episode of each driver, with the
+    failure thresholds of the lane each driver was in (red dotted)."""
+    plt = pyplot()
+    if axes is None:
+        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+    labels = labels or {}
+    for name, t in traces.items():
+        c = COLOURS.get(name)
+        axes[0].plot(t["time"], t["lateral_offset"], label=labels.get(name, display_name(name)), color=c)
+        axes[1].plot(t["time"], t["steering"], color=c)
+        axes[2].plot(t["time"], t["throttle"], color=c)
+        for x in np.asarray(t["time"])[np.asarray(t["failure"]) > 0]:
+            axes[0].axvline(x, color=c, alpha=0.4, lw=0.8)
+    lanes_seen = sorted({int(v) for t in traces.values() for v in np.asarray(t.get("lane", [1]))[:1]})
+    for lane in lanes_seen:
+        for y in lane_limits(lane, lanes, width):
+            axes[0].axhline(y, color="r", ls=":", lw=0.8)
+    axes[0].set(ylabel="lateral offset (m)",
+                title=f"closed-loop traces (red: the failure rule in lane {', '.join(map(str, lanes_seen))})")
+    axes[1].set(ylabel="steering (-100..100)")
+    axes[2].set(ylabel="throttle (-60..60)", xlabel="time (s)")
+    axes[0].legend(fontsize=8, ncol=4)
+    axes[0].figure.tight_layout()
+    return axes[0].figure
+
+
+def plot_iterations(rounds: dict, axes=None):
+    """The paper's Fig. 9 over data iterations: for each way (mix re-tuning, DAgger) and model, mean
+    time to failure and autonomy per round with 95 % intervals. ``rounds``: (way, model) -> list
+    of per-round ``{"ttf": Interval, "autonomy": Interval}``."""
+    plt = pyplot()
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    for (way, model), series in rounds.items():
+        x = np.arange(len(series))
+        style = "-" if way == "mix" else "--"
+        for ax, key in zip(axes, ("ttf", "autonomy")):
+            est = np.array([r[key].estimate for r in series])
+            lo, hi = np.array([r[key].low for r in series]), np.array([r[key].high for r in series])
+            ax.plot(x, est, "o" + style, color=COLOURS.get(model), label=f"{display_name(model)}, {way}")
+            ax.fill_between(x, lo, hi, color=COLOURS.get(model), alpha=0.12)
+    axes[0].set(title="mean time to first failure (s)", xlabel="round")
+    axes[1].set(title="autonomy (%)", xlabel="round", ylim=(0, 105))
+    for ax in axes:
+        ax.set_xticks(range(max(len(s) for s in rounds.values())))
+    axes[0].legend(fontsize=7)
+    axes[0].figure.tight_layout()
+    return axes[0].figure
+
+
+def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None):
+    """Predicted against labelled steering on held-out frames, and the means on straight stretches."""
+    plt = pyplot()
+    if axes is None:
+        fig, axes = plt.subplots(1, len(diagnostics), figsize=(4.6 * len(diagnostics), 3.2), squeeze=False)
+        axes = axes[0]
+    bins = np.linspace(-60, 60, 41)
+    for ax, (name, d) in zip(axes, diagnostics.items()):
+        ax.hist(d["label_steering"], bins, histtype="step", color="k", lw=1.5, label="label (expert)")
+        ax.hist(d["predicted_steering"], bins, histtype="step", color=COLOURS.get(name), lw=1.5, label="predicted")
+        name_ = (labels or {}).get(name, display_name(name))
+        if d["straight_frames"]:
+            ax.axvline(d["straight_label_mean"], color="k", ls=":", lw=1)
+            ax.axvline(d["straight_predicted_mean"], color=COLOURS.get(name), ls=":", lw=1)
+            title = f"{name_}: straight {d['straight_predicted_mean']:+.1f} vs {d['straight_label_mean']:+.1f}"
+        else:          # no straight stretch among these frames: the means over all of them
+            title = (f"{name_}: all frames {np.mean(d['predicted_steering']):+.1f} "
+                     f"vs {np.mean(d['label_steering']):+.1f} (no straight stretch)")
+        ax.set(title=title, xlabel="steering (paper units)")
+        ax.legend(fontsize=7)
+    axes[0].figure.tight_layout()
+    return axes[0].figure
+
+
+def plot_learning_curve(curve: dict, ax=None, labels: dict | None = None):
+    """Validation loss against the number of training frames, one line per model (``curve``:
+    name -> [(frames, val_loss, ...), ...], what :func:`~e2e_course.learn.learning_curve.learning_curve` returns)."""
+    plt = pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 3.4))
+    for name, points in curve.items():
+        n, loss = [p[0] for p in points], [p[1] for p in points]
+        ax.plot(n, loss, "o-", color=COLOURS.get(name), label=(labels or {}).get(name, display_name(name)))
+    ax.set(xscale="log", xlabel="training frames", ylabel="best validation MSE", title="learning curve")
+    ax.legend(fontsize=8)
+    ax.figure.tight_layout()
+    return ax.figure
