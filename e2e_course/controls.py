@@ -42,14 +42,14 @@ class Controls:
     throttle: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "steering", _check("steering", self.steering, STEERING_MAX, False))
-        object.__setattr__(self, "throttle", _check("throttle", self.throttle, THROTTLE_MAX, False))
+        object.__setattr__(self, "steering", _check("steering", self.steering, STEERING_MAX, clip=False))
+        object.__setattr__(self, "throttle", _check("throttle", self.throttle, THROTTLE_MAX, clip=False))
 
     @classmethod
     def clipped(cls, steering: float, throttle: float) -> "Controls":
         """Saturate to the ranges (NaN still raises: it has no physical meaning)."""
-        return cls(_check("steering", steering, STEERING_MAX, True),
-                   _check("throttle", throttle, THROTTLE_MAX, True))
+        return cls(_check("steering", steering, STEERING_MAX, clip=True),
+                   _check("throttle", throttle, THROTTLE_MAX, clip=True))
 
     @classmethod
     def from_normalized(cls, steering: float, throttle: float, clip: bool = False) -> "Controls":

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .plotting import in_notebook
 from .files import course_root, shown  # noqa: F401  (notebooks import shown from here)
+from .plotting import in_notebook
 from .presets import get_preset
 
 

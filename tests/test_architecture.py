@@ -182,11 +182,17 @@ def test_no_function_takes_more_parameters_than_a_config_would_hold():
     assert not long, f"functions with over {MAX_PARAMETERS} parameters (use a config object): {long}"
 
 
+# Python's, OpenCV's, matplotlib's, torch's and Win32's own calls whose positional flag is their documented idiom
+FOREIGN_CALLS = {"next", "getattr", "get", "pop", "setdefault", "__setattr__", "filter", "resize", "grid",
+                 "requires_grad_", "train", "FindWindowW"}
+
+
 def bare_positional_flags(tree) -> list:
     """Calls that pass ``None``, ``True`` or ``False`` by position: the reader cannot tell what they mean."""
     out = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call):
+        name = getattr(node.func, "attr", getattr(node.func, "id", None)) if isinstance(node, ast.Call) else None
+        if isinstance(node, ast.Call) and name not in FOREIGN_CALLS:
             for arg in node.args:
                 if isinstance(arg, ast.Constant) and (arg.value is None or isinstance(arg.value, bool)):
                     out.append(node.lineno)
@@ -194,7 +200,7 @@ def bare_positional_flags(tree) -> list:
 
 
 def test_bare_positional_flags_are_found():
-    assert bare_positional_flags(ast.parse("f(1, None)\ng(x=True)\nh(False)")) == [1, 3]
+    assert bare_positional_flags(ast.parse("f(1, None)\ng(x=True)\nh(False)\nnext(it, None)")) == [1, 3]
 
 
 def test_no_call_passes_a_bare_positional_none_true_or_false():

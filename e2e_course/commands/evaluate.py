@@ -69,8 +69,8 @@ def run_suite(args, preset) -> dict:
         raise SystemExit("e2e-course evaluate: error: --suite runs the levels' own scenarios; "
                          "leave out --scenario-config (or evaluate one scenario without --suite)")
     name = _name(args)
-    result = suite({name: driver_spec(args)}, args.suite, preset, None, args.view, args.workers,
-                   not args.no_progress, print)
+    result = suite({name: driver_spec(args)}, args.suite, preset, view=args.view, workers=args.workers,
+                   progress=not args.no_progress)
     for level, res in result["levels"].items():
         print(f"{level:9s} " + summary_line(name, res["drivers"][name]))
     return result

@@ -19,8 +19,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
-from .dataset import STRATEGIES
 from ..errors import CourseError
+from .dataset import STRATEGIES
 
 
 class BalanceError(CourseError, ValueError):

@@ -165,9 +165,9 @@ class DrivingDataset:
         paths = shard_paths(root, name, encoding)
         frames = _load(paths["frames"], mmap)
         if encoding == "png":
-            frames = EncodedFrames(frames, _load(paths["offsets"], False), self.frame_shape)
-        controls = _load(paths["controls"], False)
-        meta = _load(paths["meta"], False)
+            frames = EncodedFrames(frames, _load(paths["offsets"], mmap=False), self.frame_shape)
+        controls = _load(paths["controls"], mmap=False)
+        meta = _load(paths["meta"], mmap=False)
         if frames.dtype != np.uint8 or frames.shape[1:] != self.frame_shape:
             raise DatasetError(f"{paths['frames']}: frames {frames.dtype} {frames.shape[1:]}, "
                                f"expected uint8 {self.frame_shape} (manifest frame_shape)")

@@ -18,8 +18,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
-from .dataset import DrivingDataset, open_dataset
 from ..errors import CourseError
+from .dataset import DrivingDataset, open_dataset
 from .preprocess import PreprocessConfig, config_for_dataset, preprocess
 
 PAPER_RATIO = (70_000, 15_000)

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from ..errors import CourseError
+from .dataset import dataset_view
 
 COLOURS = ("yuv", "rgb", "rgb_imagenet")
 IMAGENET_MEAN = (0.485 * 255, 0.456 * 255, 0.406 * 255)
@@ -137,7 +138,6 @@ def default_config(frame_shape, view: str = "dashcam", colour: str = "yuv") -> P
 
 def config_for_dataset(ds, colour: str = "yuv") -> PreprocessConfig:
     """:func:`default_config` for an opened :class:`~e2e_course.data.dataset.DrivingDataset`."""
-    from .dataset import dataset_view
     return default_config(ds.frame_shape, dataset_view(ds.manifest), colour=colour)
 
 

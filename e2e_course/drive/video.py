@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..files import atomic_write_bytes
 from .loop import Observer
 
 
@@ -95,7 +96,6 @@ class VideoObserver(Observer):
 
 def save_video(frames, path, fps: float = 15.0) -> Path:
     """Write RGB frames to ``path`` (.gif or .mp4), atomically."""
-    from ..files import atomic_write_bytes
     path = Path(path)
     if not frames:
         raise ValueError("no frames to write")

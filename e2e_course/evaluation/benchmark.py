@@ -15,9 +15,15 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..drive.backends import make_backend
+from ..drive.drivers import ConstantDriver
+from ..drive.drivers.expert import ExpertDriver
 from ..errors import CourseError
+from ..explain.maps import Explainer
+from ..files import atomic_write_json
 from ..presets import CONSTANT_THROTTLE, EVAL_SEED_BASE, STEERING_GAIN, THROTTLE_CAP, get_preset
 from ..sim.road import check_scenario
+from .metrics import FailureGallery, evaluate, finite_json
 
 
 class LevelError(CourseError, ValueError):
@@ -80,8 +86,6 @@ CONSTANT = {"kind": "constant", "throttle": CONSTANT_THROTTLE}
 
 def make_driver(spec: dict, threads: int | None = None):
     """A driver from its spec: ``{"kind": "model", "checkpoint": ...}``, ``expert`` or ``constant``."""
-    from ..drive.drivers import ConstantDriver
-    from ..drive.drivers.expert import ExpertDriver
     if spec["kind"] == "model":
         from ..drive.drivers.model import ModelDriver
         return ModelDriver(spec["checkpoint"], steering_gain=spec.get("gain", STEERING_GAIN),
@@ -99,8 +103,6 @@ def run_job(job: dict) -> dict:
     import numpy as np
     import torch
 
-    from ..drive.backends import make_backend
-    from .metrics import FailureGallery, evaluate
     if job.get("threads"):
         torch.set_num_threads(job["threads"])
     backend = make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
@@ -122,7 +124,6 @@ def gallery_saliency(job: dict, driver):
     failure gallery draws its second row with, the maps of the last frames before the failure."""
     if not job.get("saliency") or not hasattr(driver, "config"):
         return None
-    from ..explain.maps import Explainer
     return Explainer.from_driver(driver, job["saliency"])
 
 
@@ -145,8 +146,6 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
     """
     from tqdm.auto import tqdm
 
-    from .metrics import finite_json
-    from ..files import atomic_write_json
     preset, names = get_preset(preset), level_names(levels)
     out = Path(out) if out is not None else None
     results = {n: {"settings": {k: v for k, v in job_settings(n, preset, view, EXPERT).items() if k != "driver"},

@@ -17,6 +17,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..drive.loop import EpisodeSummary, Observer, run_episode
+from ..drive.video import overlay
+from ..files import atomic_write_bytes
 from ..presets import EVAL_SEED_BASE, INTERVENTION_COST_S
 from ..sim.road import ScenarioError, check_scenario
 
@@ -164,8 +166,6 @@ def save_strip(path: Path, recent: list, n: int, title: str, saliency=None) -> P
     """``n`` frames evenly spaced over ``recent`` [(frame, controls)], side by side, as one PNG."""
     import cv2
 
-    from ..files import atomic_write_bytes
-    from ..drive.video import overlay
     picks = [recent[int(i)] for i in np.linspace(0, len(recent) - 1, min(n, len(recent)))]
     rows = [np.concatenate([overlay(f, c.steering, c.throttle, 2) for f, c in picks], axis=1)]
     if saliency is not None:

@@ -13,6 +13,16 @@ def verdict(ok: bool, right: str, hint: str) -> bool:
     return ok
 
 
+def right(why: str) -> bool:
+    """Print "right: <why>" and return True."""
+    return verdict(ok=True, right=why, hint="")
+
+
+def not_yet(hint: str) -> bool:
+    """Print "not yet: <hint>" and return False."""
+    return verdict(ok=False, right="", hint=hint)
+
+
 def number(x) -> float | None:
     """A finite float, or None."""
     try:

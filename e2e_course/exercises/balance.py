@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from .answers import integer, verdict
+from .answers import integer, not_yet, right
 
 EXERCISE_PITCH_DEG = 3.0          # exercise 1: a camera pitched less than the default 5.3 deg
 
@@ -20,24 +20,24 @@ def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
     from ..sim.camera import Camera
     t, b = integer(top), integer(bottom)
     if t is None or b is None:
-        return verdict(False, "", "give two whole row numbers, e.g. check_crop_rows(22, 88)")
+        return not_yet("give two whole row numbers, e.g. check_crop_rows(22, 88)")
     cam = Camera(pitch_deg=pitch_deg)
     want_t, want_b = cam.crop_rows()
     if (t, b) == (want_t, want_b):
-        return verdict(True, f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
+        return right(f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
                              f"the first ground row {cam.first_ground_row}, minus 6 rows for the tops of far cars; "
-                             f"{want_b - want_t} rows, stretched to 66 by the resize", "")
+                             f"{want_b - want_t} rows, stretched to 66 by the resize")
     if b != want_b:
-        return verdict(False, "", "the crop keeps everything down to the last row of the 88-row frame (no bonnet)")
+        return not_yet("the crop keeps everything down to the last row of the 88-row frame (no bonnet)")
     if (t, b) == Camera().crop_rows():
-        return verdict(False, "", f"22:88 is the default camera's (5.3 deg); a camera pitched {pitch_deg:g} deg sees the "
+        return not_yet(f"22:88 is the default camera's (5.3 deg); a camera pitched {pitch_deg:g} deg sees the "
                                   "horizon lower in the frame")
     if t in (want_t - 1, want_t + 1):
-        return verdict(False, "", "one row off: the first ground row is floor(horizon) + 1, with the horizon at "
+        return not_yet("one row off: the first ground row is floor(horizon) + 1, with the horizon at "
                                   "cy - f tan(pitch)")
     if t == cam.first_ground_row:
-        return verdict(False, "", "keep 6 rows above the first ground row: far cars stick up above the horizon")
-    return verdict(False, "", "f = 100 / tan(30 deg) px, cy = 43.5; horizon row = cy - f tan(pitch)")
+        return not_yet("keep 6 rows above the first ground row: far cars stick up above the horizon")
+    return not_yet("f = 100 / tan(30 deg) px, cy = 43.5; horizon row = cy - f tan(pitch)")
 
 
 def check_flip_axes(dashcam_axis, heading_axis) -> bool:
@@ -46,15 +46,15 @@ def check_flip_axes(dashcam_axis, heading_axis) -> bool:
     from ..data.augment import lateral_axis
     d, h = integer(dashcam_axis), integer(heading_axis)
     if d is None or h is None:
-        return verdict(False, "", "give two axes, each 0 (rows) or 1 (columns)")
+        return not_yet("give two axes, each 0 (rows) or 1 (columns)")
     want = lateral_axis("dashcam"), lateral_axis("heading")
     if (d, h) == want:
-        return verdict(True, "the car's left and right are the dashcam's columns but the top-down frame's rows "
+        return right("the car's left and right are the dashcam's columns but the top-down frame's rows "
                              "(its road runs to the right): flip the wrong one and the road ends up behind the car "
-                             "or the sky under it", "")
+                             "or the sky under it")
     if (d, h) == want[::-1]:
-        return verdict(False, "", "swapped: which image axis runs across the car in each view?")
-    return verdict(False, "", "in the dashcam the road runs up the image; in the heading view it runs to the right")
+        return not_yet("swapped: which image axis runs across the car in each view?")
+    return not_yet("in the dashcam the road runs up the image; in the heading view it runs to the right")
 
 
 def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
@@ -66,23 +66,23 @@ def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
     from ..notebook import run_folder, shown
     count = integer(n)
     if count is None:
-        return verdict(False, "", "give a whole number of frames: len(idx) for idx, report = balance_dataset(...)")
+        return not_yet("give a whole number of frames: len(idx) for idx, report = balance_dataset(...)")
     data = data if data is not None else run_folder() / "data"
     try:
         ds = open_dataset(data)
     except (DatasetError, OSError) as exc:
-        return verdict(False, "", f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
+        return not_yet(f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
                                   "e2e_course.notebook.ensure_data(), first")
     config = config or BalanceConfig(hist_bins=21)
     idx, report = balance_dataset(ds, config, seed=seed)
     if count == len(idx):
-        return verdict(True, f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}", "")
+        return right(f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}")
     if count == len(ds):
-        return verdict(False, "", "that is the dataset before balancing")
+        return not_yet("that is the dataset before balancing")
     plain = len(balance_dataset(ds, BalanceConfig(), seed=seed)[0])
     if count == plain and config != BalanceConfig():
-        return verdict(False, "", "that is the default balancing; the exercise adds hist_bins=21")
-    return verdict(False, "", "balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0) returns (idx, report); "
+        return not_yet("that is the default balancing; the exercise adds hist_bins=21")
+    return not_yet("balance_dataset(ds, BalanceConfig(hist_bins=21), seed=0) returns (idx, report); "
                               "report.steps lists the frames after each step")
 
 
@@ -91,8 +91,8 @@ def dusk_factor(seed: int = 0) -> float:
     rendered at dusk, at the first frame of ``seed`` (the same instant rendered twice)."""
     import numpy as np
 
-    from ..drive.backends.highway import HighwayBackend
     from ..data.preprocess import default_config
+    from ..drive.backends.highway import HighwayBackend
     means = []
     for lighting in ("day", "dusk"):
         backend = HighwayBackend(scenario={"lighting": lighting})
@@ -112,12 +112,12 @@ def check_dusk_factor(factor, seed: int = 0) -> bool:
     except (TypeError, ValueError):
         pass
     if f is None or not math.isfinite(f):
-        return verdict(False, "", "give one number, the factor passed to darken(frame, controls, factor)")
+        return not_yet("give one number, the factor passed to darken(frame, controls, factor)")
     want = dusk_factor(seed)
     if abs(f - want) <= 0.03:
-        return verdict(True, f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
-                             "changes the sky, which a uniform darken cannot, so it is an approximation", "")
+        return right(f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
+                             "changes the sky, which a uniform darken cannot, so it is an approximation")
     if f > 1:
-        return verdict(False, "", "darken multiplies the brightness: a factor above 1 brightens")
-    return verdict(False, "", "render both (scenario lighting 'day' and 'dusk', same seed), take the mean of the "
+        return not_yet("darken multiplies the brightness: a factor above 1 brightens")
+    return not_yet("render both (scenario lighting 'day' and 'dusk', same seed), take the mean of the "
                               "cropped rows of each and divide")

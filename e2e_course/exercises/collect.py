@@ -6,7 +6,7 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import number, pair, verdict
+from .answers import not_yet, number, pair, right
 
 EXERCISE_POINT = (30.0, -2.0, 0.0)      # exercise 2: a ground point, car frame (m): ahead, right, up
 
@@ -17,25 +17,25 @@ def check_failure_limits(limits, lanes: int = 3, width: float = 3.5, car_width: 
     (default: the benchmark's ``unseen`` level, 3 lanes of 3.5 m) for a ``car_width`` m car."""
     from ..report.figures import lane_limits
     if not isinstance(limits, dict) or set(limits) != set(range(lanes)):
-        return verdict(False, "", f"give a dict with one (left, right) pair for each lane 0..{lanes - 1}")
+        return not_yet(f"give a dict with one (left, right) pair for each lane 0..{lanes - 1}")
     given = {k: pair(v) for k, v in limits.items()}
     if any(v is None for v in given.values()):
-        return verdict(False, "", "each lane needs two numbers: (left, right), left negative")
+        return not_yet("each lane needs two numbers: (left, right), left negative")
     want = {k: lane_limits(k, lanes, width, car_width) for k in range(lanes)}
     if all(abs(given[k][0] - want[k][0]) <= 0.01 and abs(given[k][1] - want[k][1]) <= 0.01 for k in want):
-        return verdict(True, f"{ {k: tuple(round(x, 2) for x in v) for k, v in want.items()} }: inside the road "
+        return right(f"{ {k: tuple(round(x, 2) for x in v) for k, v in want.items()} }: inside the road "
                              "the whole car must be past the marking, (width + car)/2; at the road edge its "
-                             "centre leaving the road, width/2, comes first", "")
+                             "centre leaving the road, width/2, comes first")
     if any(given[k][0] > 0 or given[k][1] < 0 for k in given):
-        return verdict(False, "", "left of the centre is negative, right positive: (left, right) = (-a, +b)")
+        return not_yet("left of the centre is negative, right positive: (left, right) = (-a, +b)")
     inner = (width + car_width) / 2
     if all(abs(given[k][0] + inner) <= 0.01 and abs(given[k][1] - inner) <= 0.01 for k in given):
-        return verdict(False, "", "(width + car)/2 is right between lanes, but in an outer lane the car is off "
+        return not_yet("(width + car)/2 is right between lanes, but in an outer lane the car is off "
                                   "the road before its whole body is past the edge line")
     if all(abs(given[k][0] + width / 2) <= 0.01 and abs(given[k][1] - width / 2) <= 0.01 for k in given):
-        return verdict(False, "", "width/2 is the road edge; between two lanes the rule waits until the whole car "
+        return not_yet("width/2 is the road edge; between two lanes the rule waits until the whole car "
                                   "is past the marking")
-    return verdict(False, "", "use figures.lane_limits' rule: (width + car)/2 inside, width/2 on the side of a "
+    return not_yet("use figures.lane_limits' rule: (width + car)/2 inside, width/2 on the side of a "
                               "road edge (lane 0's left, the last lane's right)")
 
 
@@ -46,23 +46,23 @@ def check_projection(pixel, point=EXERCISE_POINT) -> bool:
     cam = Camera()
     uv = pair(pixel)
     if uv is None:
-        return verdict(False, "", "give (u, v): the column and the row, two numbers")
+        return not_yet("give (u, v): the column and the row, two numbers")
     u, v = _pixel(cam, point)
     got_u, got_v = uv
     if abs(got_u - u) <= 0.5 and abs(got_v - v) <= 0.5:
-        return verdict(True, f"({u:.1f}, {v:.1f}): u = cx + f x/z, v = cy + f y/z with f = {cam.focal_px:.1f} px, "
-                             f"(cx, cy) = ({cam.cx}, {cam.cy})", "")
+        return right(f"({u:.1f}, {v:.1f}): u = cx + f x/z, v = cy + f y/z with f = {cam.focal_px:.1f} px, "
+                             f"(cx, cy) = ({cam.cx}, {cam.cy})")
     if abs(got_u - v) <= 0.5 and abs(got_v - u) <= 0.5:
-        return verdict(False, "", "u is the column (across), v the row (down): swap them")
+        return not_yet("u is the column (across), v the row (down): swap them")
     if abs(got_u - (2 * cam.cx - u)) <= 0.5:
-        return verdict(False, "", "negative y is to the LEFT of the car: the point is left of the image centre")
+        return not_yet("negative y is to the LEFT of the car: the point is left of the image centre")
     if abs(got_v - _pixel(Camera(pitch_deg=0.0), point)[1]) <= 0.5:
-        return verdict(False, "", f"the camera is pitched {cam.pitch_deg} deg down: rotate the point into the camera "
+        return not_yet(f"the camera is pitched {cam.pitch_deg} deg down: rotate the point into the camera "
                                   "frame (Camera.rotation) before dividing by the depth")
     if abs(got_u - _pixel(Camera(forward_offset_m=0.0), point)[0]) <= 0.5 \
             and abs(got_v - _pixel(Camera(forward_offset_m=0.0), point)[1]) <= 0.5:
-        return verdict(False, "", f"the camera sits {cam.forward_offset_m} m ahead of the car centre: subtract it first")
-    return verdict(False, "", "camera coordinates: x = right, y = down, z = depth; then u = cx + f x/z, v = cy + f y/z")
+        return not_yet(f"the camera sits {cam.forward_offset_m} m ahead of the car centre: subtract it first")
+    return not_yet("camera coordinates: x = right, y = down, z = depth; then u = cx + f x/z, v = cy + f y/z")
 
 
 def _pixel(cam, point) -> tuple[float, float]:
@@ -73,18 +73,18 @@ def _pixel(cam, point) -> tuple[float, float]:
 def check_side_label(correction, shift_m: float = 0.5, speed: float = 20.0) -> bool:
     """Exercise 3: the steering correction (paper units) that ``side_camera_label`` adds for a
     camera ``shift_m`` m to the right of the car at ``speed`` m/s; tolerance 0.2."""
-    from ..record.collect import side_camera_label
     from ..controls import Controls
+    from ..record.collect import side_camera_label
     c = number(correction)
     if c is None:
-        return verdict(False, "", "give one number in steering units (-100..100)")
+        return not_yet("give one number in steering units (-100..100)")
     want = side_camera_label(Controls(0.0, 0.0), shift_m, speed).steering
     if abs(c - want) <= 0.2:
-        return verdict(True, f"{want:+.2f}: -100 x 5 m x pi^2 x d / (2 x 0.05 rad x (v x 2 s)^2); a camera to the "
-                             "right sees the car too far right, so its label steers left", "")
+        return right(f"{want:+.2f}: -100 x 5 m x pi^2 x d / (2 x 0.05 rad x (v x 2 s)^2); a camera to the "
+                             "right sees the car too far right, so its label steers left")
     if abs(c + want) <= 0.2:
-        return verdict(False, "", "right sign convention: the right camera's view says 'too far right', so steer left")
+        return not_yet("right sign convention: the right camera's view says 'too far right', so steer left")
     if abs(c - side_camera_label(Controls(0.0, 0.0), shift_m, 25.0).steering) <= 0.2:
-        return verdict(False, "", f"that is the correction at 25 m/s; this car drives {speed:g} m/s")
-    return verdict(False, "", "the path y(x) = d/2 (1 + cos(pi x / L)), L = v x 2 s, starts with curvature "
+        return not_yet(f"that is the correction at 25 m/s; this car drives {speed:g} m/s")
+    return not_yet("the path y(x) = d/2 (1 + cos(pi x / L)), L = v x 2 s, starts with curvature "
                               "pi^2 d / (2 L^2); wheel angle = 5 m x curvature; full stick = 0.05 rad = 100")

@@ -12,7 +12,7 @@ import json
 import math
 from pathlib import Path
 
-from .answers import number, pair, verdict
+from .answers import not_yet, number, pair, right
 
 PREDICTION = (0.8, -0.8)       # exercise 1: the normalised prediction (steering, throttle)
 
@@ -25,7 +25,7 @@ def check_gain_and_cap(course, other, prediction=PREDICTION) -> bool:
     from ..presets import STEERING_GAIN, THROTTLE_CAP
     c, o = pair(course), pair(other)
     if c is None or o is None:
-        return verdict(False, "", "give two pairs in paper units, e.g. check_gain_and_cap(course=(75, 36), "
+        return not_yet("give two pairs in paper units, e.g. check_gain_and_cap(course=(75, 36), "
                                   "other=(75, 36)); ModelDriver.controls_from_prediction does the course's")
     s, t = prediction
     cap = THROTTLE_CAP * 60
@@ -37,18 +37,18 @@ def check_gain_and_cap(course, other, prediction=PREDICTION) -> bool:
         return all(abs(x - y) < 0.05 for x, y in zip(a, b))
 
     if close(c, want_c) and close(o, want_o):
-        return verdict(True, f"course {want_c[0]:+g}, {want_c[1]:+g}; other reading {want_o[0]:+g}, {want_o[1]:+g}: "
+        return right(f"course {want_c[0]:+g}, {want_c[1]:+g}; other reading {want_o[0]:+g}, {want_o[1]:+g}: "
                              "the gain pushes steering past full lock (clipped at 100); only the other reading "
-                             "touches the brake", "")
+                             "touches the brake")
     if abs(c[0] - s * 100 * STEERING_GAIN) < 0.05:
-        return verdict(False, "", f"{c[0]:g} is beyond full lock: the steering is clipped to -100..100")
+        return not_yet(f"{c[0]:g} is beyond full lock: the steering is clipped to -100..100")
     if abs(c[0] - s * 100) < 0.05:
-        return verdict(False, "", f"the steering gain is {STEERING_GAIN:g}: multiply before clipping")
+        return not_yet(f"the steering gain is {STEERING_GAIN:g}: multiply before clipping")
     if not close(c, want_c):
         if abs(c[1] - max(t * 60, -cap)) < 0.05 and t * 60 < -cap:
-            return verdict(False, "", "that is the other reading's brake; the course never caps braking")
-        return verdict(False, "", "the course's throttle is prediction x 60, at most 36; a brake passes unchanged")
-    return verdict(False, "", "the course's pair is right; the other reading caps braking at -36 as well")
+            return not_yet("that is the other reading's brake; the course never caps braking")
+        return not_yet("the course's throttle is prediction x 60, at most 36; a brake passes unchanged")
+    return not_yet("the course's pair is right; the other reading caps braking at -36 as well")
 
 
 def _eval_result(run, level: str, name: str):
@@ -75,21 +75,21 @@ def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str 
     rb, pb = _eval_result(run, level, b)
     missing = [p.name for r, p in ((ra, pa), (rb, pb)) if r is None]
     if missing:
-        return verdict(False, "", f"no result for {', '.join(missing)} on {level} yet: drive them with run_suite "
+        return not_yet(f"no result for {', '.join(missing)} on {level} yet: drive them with run_suite "
                                   "into the run folder first")
     try:
         c = compare_runs(ra, rb, metric=metric, name_a=a, name_b=b)
     except StatsError as exc:
-        return verdict(False, "", f"these two runs cannot be compared paired: {exc}")
+        return not_yet(f"these two runs cannot be compared paired: {exc}")
     d = c.differences[metric]
     if not isinstance(answer, bool):
-        return verdict(False, "", "answer True (measurably different) or False (no measurable difference)")
+        return not_yet("answer True (measurably different) or False (no measurable difference)")
     if answer == d.measurable:
-        return verdict(True, f"{d.verdict} (difference {d.difference}, 95 % interval over {d.difference.n} seeds)", "")
+        return right(f"{d.verdict} (difference {d.difference}, 95 % interval over {d.difference.n} seeds)")
     if d.measurable:
-        return verdict(False, "", "the paired difference's 95 % interval excludes 0: look at compare_runs(...)"
+        return not_yet("the paired difference's 95 % interval excludes 0: look at compare_runs(...)"
                                   ".differences, not only at the two means")
-    return verdict(False, "", "the paired difference's 95 % interval covers 0: two means that look apart can "
+    return not_yet("the paired difference's 95 % interval covers 0: two means that look apart can "
                               "still be noise over so few seeds")
 
 
@@ -100,16 +100,16 @@ def check_dagger_round(beta, expert_steps, labels_by, round_: int = 2, steps: in
     b, n = number(beta), number(expert_steps)
     want = beta_schedule(round_)
     if b is None or n is None or not isinstance(labels_by, str):
-        return verdict(False, "", "give beta (a probability), the expected expert steps (a number) and "
+        return not_yet("give beta (a probability), the expected expert steps (a number) and "
                                   "labels_by ('expert' or 'model'); see beta_schedule")
     if not math.isclose(b, want, abs_tol=1e-9):
         if math.isclose(b, 1 - want, abs_tol=1e-9):
-            return verdict(False, "", "beta is the probability of the *expert's* controls, not the model's")
-        return verdict(False, "", f"beta_i = 0.5^i: what is it for round {round_}?")
+            return not_yet("beta is the probability of the *expert's* controls, not the model's")
+        return not_yet(f"beta_i = 0.5^i: what is it for round {round_}?")
     if abs(n - want * steps) > 0.02 * steps:
-        return verdict(False, "", f"with probability {want:g} per step, about {want:g} x {steps} steps")
+        return not_yet(f"with probability {want:g} per step, about {want:g} x {steps} steps")
     if labels_by.strip().lower() != "expert":
-        return verdict(False, "", "the recorded label is always what the expert would do in the visited state, "
+        return not_yet("the recorded label is always what the expert would do in the visited state, "
                                   "whoever drove that step")
-    return verdict(True, f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, every "
-                         "frame labelled by the expert (the model's own states, corrected)", "")
+    return right(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, every "
+                         "frame labelled by the expert (the model's own states, corrected)")

@@ -6,7 +6,7 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import number, verdict
+from .answers import not_yet, number, right
 
 PAPER_REGION = (701, 141)          # width, height of the paper's grab, sky already cut off
 
@@ -16,17 +16,17 @@ def check_throttle_cap(full_throttle, full_brake) -> bool:
     and full brake (-1.0) under the paper's 60 % cap, in paper units (-60..60)."""
     t, b = number(full_throttle), number(full_brake)
     if t is None or b is None:
-        return verdict(False, "", "give two numbers in paper units, e.g. check_throttle_cap(36, -60); try "
+        return not_yet("give two numbers in paper units, e.g. check_throttle_cap(36, -60); try "
                                   "ModelDriver.controls_from_prediction or the table in section 7")
     if t == 36 and b == -60:
-        return verdict(True, "the cap is 60 % of full forward throttle (36 of 60); braking is never capped", "")
+        return right("the cap is 60 % of full forward throttle (36 of 60); braking is never capped")
     if t == 36:
-        return verdict(False, "", f"36 is right for throttle; but the cap does not touch braking: is {b:g} "
+        return not_yet(f"36 is right for throttle; but the cap does not touch braking: is {b:g} "
                                   "what a full-brake prediction becomes?")
     if t in (12, 72):
-        return verdict(False, "", f"{t:g} reads the cap as 60 % of the whole 120-unit range; the course reads it as "
+        return not_yet(f"{t:g} reads the cap as 60 % of the whole 120-unit range; the course reads it as "
                                   "60 % of full forward throttle")
-    return verdict(False, "", f"{t:g} is not what the course sends: full throttle is 60 and the cap is 0.6 of it")
+    return not_yet(f"{t:g} is not what the course sends: full throttle is 60 and the cap is 0.6 of it")
 
 
 def check_tag_mapping(mapping) -> bool:
@@ -38,21 +38,21 @@ def check_tag_mapping(mapping) -> bool:
         try:
             mapping = PadMapping.from_dict(mapping, source="your mapping")
         except GamepadError as exc:
-            return verdict(False, "", f"PadMapping refuses it: {exc}")
+            return not_yet(f"PadMapping refuses it: {exc}")
     if not isinstance(mapping, PadMapping):
-        return verdict(False, "", "give a PadMapping (or its dict), e.g. PadMapping(tag_buttons={...})")
+        return not_yet("give a PadMapping (or its dict), e.g. PadMapping(tag_buttons={...})")
     dpad = {XBOX_BUTTONS.index(n) for n in ("DpadUp", "DpadDown", "DpadLeft", "DpadRight")}
     tags = mapping.tag_buttons
     missing = [k for k in TAG_STRATEGIES if tags.get(k) is None]
     if missing:
-        return verdict(False, "", f"no button tags {missing}: every one of the paper's three strategies needs one")
+        return not_yet(f"no button tags {missing}: every one of the paper's three strategies needs one")
     off = {k: b for k, b in tags.items() if b not in dpad}
     if off:
-        return verdict(False, "", f"{off} are not D-pad buttons; the D-pad is {sorted(dpad)} in XBOX_BUTTONS order")
+        return not_yet(f"{off} are not D-pad buttons; the D-pad is {sorted(dpad)} in XBOX_BUTTONS order")
     if (mapping.pause_button, mapping.quit_button) != (7, 6):
-        return verdict(False, "", "keep pause on Start (7) and quit on Back (6)")
-    return verdict(True, f"tags {mapping.tag_legend()}; the D-pad reads as buttons only through SDL's "
-                         "GameController mapping", "")
+        return not_yet("keep pause on Start (7) and quit on Back (6)")
+    return right(f"tags {mapping.tag_legend()}; the D-pad reads as buttons only through SDL's "
+                         "GameController mapping")
 
 
 def check_paper_region(region, window=(800, 600)) -> bool:
@@ -62,17 +62,17 @@ def check_paper_region(region, window=(800, 600)) -> bool:
     try:
         left, top, width, height = (int(v) for v in region)
     except (TypeError, ValueError):
-        return verdict(False, "", "give four integers: (left, top, width, height) inside the window")
+        return not_yet("give four integers: (left, top, width, height) inside the window")
     ww, wh = window
     if (width, height) != PAPER_REGION:
-        return verdict(False, "", f"the paper's strip is {PAPER_REGION[0]}x{PAPER_REGION[1]}, not {width}x{height}")
+        return not_yet(f"the paper's strip is {PAPER_REGION[0]}x{PAPER_REGION[1]}, not {width}x{height}")
     want_left, want_top = (ww - width) // 2, wh - 60 - height
     if abs(left - want_left) > 1:
-        return verdict(False, "", f"centred in a {ww} px wide window the strip starts at (window width - 701) / 2")
+        return not_yet(f"centred in a {ww} px wide window the strip starts at (window width - 701) / 2")
     if top != want_top:
-        return verdict(False, "", f"its bottom edge is at top + {height}: that should be {wh} - 60")
-    return verdict(True, f"--window 'Grand Theft Auto V' --region {left} {top} {width} {height}; the capture refuses "
-                         "it with the sizes named if the window is smaller", "")
+        return not_yet(f"its bottom edge is at top + {height}: that should be {wh} - 60")
+    return right(f"--window 'Grand Theft Auto V' --region {left} {top} {width} {height}; the capture refuses "
+                         "it with the sizes named if the window is smaller")
 
 
 def check_next_mix(mix, recorded=None, lane_departures: int = 5, collisions: int = 1) -> bool:
@@ -84,12 +84,12 @@ def check_next_mix(mix, recorded=None, lane_departures: int = 5, collisions: int
     start = dict(recorded or DEFAULT_MIX)
     want, why = propose_mix({"lane_departures": lane_departures, "collisions": collisions}, start)
     if not isinstance(mix, dict) or set(mix) != set(want):
-        return verdict(False, "", f"give a dict with the keys {sorted(want)} in percent")
+        return not_yet(f"give a dict with the keys {sorted(want)} in percent")
     if any(number(mix[k]) is None for k in want):
-        return verdict(False, "", "every value must be a number (percent)")
+        return not_yet("every value must be a number (percent)")
     if all(abs(float(mix[k]) - want[k]) < 0.5 for k in want):
-        return verdict(True, why, "")
-    return verdict(False, "", "which failure dominates? propose_mix moves 10 points from lane_center to the "
+        return right(why)
+    return not_yet("which failure dominates? propose_mix moves 10 points from lane_center to the "
                               "strategy that teaches the answer to it")
 
 
@@ -101,14 +101,14 @@ def check_my_recording(path) -> bool:
     try:
         ds = open_dataset(path)
     except DatasetError as exc:
-        return verdict(False, "", f"{exc}")
+        return not_yet(f"{exc}")
     settings = ds.manifest.get("settings", {})
     if settings.get("labels") != "human":
-        return verdict(False, "", "this dataset was not recorded by a person (settings.labels is not 'human'): "
+        return not_yet("this dataset was not recorded by a person (settings.labels is not 'human'): "
                                   "use e2e-course record-human")
     names = set(ds.strategies.tolist())
     missing = [k for k in PAPER_STRATEGIES if k not in names]
     if missing:
-        return verdict(False, "", f"no frames tagged {missing}: press 1/2/3 (keyboard) or A/X/B (pad) while you "
+        return not_yet(f"no frames tagged {missing}: press 1/2/3 (keyboard) or A/X/B (pad) while you "
                                   "drive each strategy")
-    return verdict(True, f"{len(ds)} frames by {settings.get('driver')}, all three strategies tagged", "")
+    return right(f"{len(ds)} frames by {settings.get('driver')}, all three strategies tagged")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from .answers import number, verdict
+from .answers import not_yet, number, right
 
 CONSTANT_LIMIT_S = 60.0          # exercise 3 drives at most this long
 
@@ -42,19 +42,19 @@ def check_start_lanes(lanes, seeds=range(6)) -> bool:
     elif isinstance(lanes, (list, tuple)) and len(lanes) == len(seeds):
         given = dict(zip(seeds, lanes))
     else:
-        return verdict(False, "", f"give {len(seeds)} lane numbers, one per seed {seeds}, e.g. [0, 1, ...]; "
+        return not_yet(f"give {len(seeds)} lane numbers, one per seed {seeds}, e.g. [0, 1, ...]; "
                                   "read info['status']['lane_index'] after env.reset(seed=s)")
     if set(given) != set(seeds) or any(number(v) is None for v in given.values()):
-        return verdict(False, "", f"give one whole lane number for each of the seeds {seeds}")
+        return not_yet(f"give one whole lane number for each of the seeds {seeds}")
     truth = start_lanes(seeds)
     wrong = [s for s in seeds if int(given[s]) != truth[s]]
     if not wrong:
         counts = {k: list(truth.values()).count(k) for k in sorted(set(truth.values()))}
-        return verdict(True, f"start lanes {[truth[s] for s in seeds]} (lane: starts {counts}); a few seeds are "
-                             "lopsided, which is why collect cycles the start lane episode by episode", "")
+        return right(f"start lanes {[truth[s] for s in seeds]} (lane: starts {counts}); a few seeds are "
+                             "lopsided, which is why collect cycles the start lane episode by episode")
     if all(int(given[s]) == 3 - truth[s] for s in seeds):
-        return verdict(False, "", "lane 0 is the leftmost lane: lane_index counts from the left (+ lateral = right)")
-    return verdict(False, "", f"seeds {wrong} start elsewhere: reset each seed and print "
+        return not_yet("lane 0 is the leftmost lane: lane_index counts from the left (+ lateral = right)")
+    return not_yet(f"seeds {wrong} start elsewhere: reset each seed and print "
                               "info['status']['lane_index']")
 
 
@@ -71,17 +71,17 @@ def check_steady_speeds(speed_at_23, speed_at_60) -> bool:
     """Exercise 2: the speed (m/s) a steady throttle of 23 and of 60 settles to."""
     a, b = number(speed_at_23), number(speed_at_60)
     if a is None or b is None:
-        return verdict(False, "", "give two speeds in m/s; solve pedal_acceleration(throttle, v) = 0 for v "
+        return not_yet("give two speeds in m/s; solve pedal_acceleration(throttle, v) = 0 for v "
                                   "(e2e_course/env.py)")
     want_a, want_b = steady_speed(23.0), steady_speed(60.0)
     if abs(a - want_a) <= 0.5 and abs(b - want_b) <= 0.5:
-        return verdict(True, f"{want_a:.1f} m/s and {want_b:.0f} m/s: 4 m/s^2 x t/60 = 0.0025 v^2, and at full "
-                             "throttle that is exactly highway-env's top speed (40 m/s)", "")
+        return right(f"{want_a:.1f} m/s and {want_b:.0f} m/s: 4 m/s^2 x t/60 = 0.0025 v^2, and at full "
+                             "throttle that is exactly highway-env's top speed (40 m/s)")
     if abs(a - want_a ** 2) < 5 or abs(b - want_b ** 2) < 5:
-        return verdict(False, "", "that is v squared: take the square root")
+        return not_yet("that is v squared: take the square root")
     if abs(a - want_a) > 0.5:
-        return verdict(False, "", "at a steady speed the pedal's acceleration 4 x t/60 equals the drag 0.0025 v^2")
-    return verdict(False, "", f"{a:g} for 23 is right; for 60 solve the same balance (and mind the simulator's "
+        return not_yet("at a steady speed the pedal's acceleration 4 x t/60 equals the drag 0.0025 v^2")
+    return not_yet(f"{a:g} for 23 is right; for 60 solve the same balance (and mind the simulator's "
                               "speed range)")
 
 
@@ -111,7 +111,7 @@ def check_constant_failure(times) -> bool:
     """Exercise 3: ``{seed: seconds}`` until the constant driver (steering 0, throttle 23) fails,
     for one to five seeds of your choice (``None`` if it lasts 60 s); tolerance 0.2 s."""
     if not isinstance(times, dict) or not 1 <= len(times) <= 5:
-        return verdict(False, "", "give a dict {seed: seconds} for one to five seeds, e.g. {1: 12.5}")
+        return not_yet("give a dict {seed: seconds} for one to five seeds, e.g. {1: 12.5}")
     wrong = []
     for seed, t in times.items():
         want, _ = constant_failure_time(int(seed))
@@ -119,7 +119,7 @@ def check_constant_failure(times) -> bool:
         if (want is None) != (got is None) or (want is not None and abs(got - want) > 0.2):
             wrong.append(seed)
     if wrong:
-        return verdict(False, "", f"seed(s) {wrong}: drive env.step([0, 23/60]) until terminated is True and count "
+        return not_yet(f"seed(s) {wrong}: drive env.step([0, 23/60]) until terminated is True and count "
                                   "steps / 15 (15 steps per simulated second)")
-    return verdict(True, "no skill lasts seconds on the curved course: every trained model in notebook 04 "
-                         "has to beat that", "")
+    return right("no skill lasts seconds on the curved course: every trained model in notebook 04 "
+                         "has to beat that")

@@ -20,8 +20,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..data.dataset import DatasetError, read_manifest
+from ..drive.backends import make_backend
+from ..drive.drivers.dagger import DaggerDriver, beta_schedule
+from ..drive.drivers.expert import ExpertDriver
+from ..drive.drivers.model import ModelDriver
+from ..drive.loop import run_episode
+from ..evaluation.benchmark import level_names, model_spec, run_suite
+from ..evaluation.metrics import propose_mix
+from ..evaluation.stats import summarise
 from ..files import atomic_write_json, atomic_write_text
+from ..learn.train import TrainConfig
+from ..learn.train_one import train_one
 from ..presets import DEFAULT_MIX, DEFAULT_VIEW, get_preset
+from ..record.collect import collect
+from ..record.recorder import DatasetRecorder
+from ..report.figures import display_name, plot_iterations, pyplot
 
 WAYS = ("mix", "dagger")
 MIX_SEED_BASE, DAGGER_SEED_BASE = 1000, 5000       # collection seeds per round (evaluation uses 10,000+)
@@ -36,7 +50,6 @@ def pooled(suite: dict, driver: str) -> dict:
 
 def round_point(suite: dict, driver: str) -> dict:
     """Mean time to failure and autonomy, with 95 % intervals, over every episode of the round."""
-    from ..evaluation.stats import summarise
     s = summarise(pooled(suite, driver))
     return {"ttf": s["mean_time_to_failure_s"], "autonomy": s["autonomy_percent"]}
 
@@ -44,12 +57,6 @@ def round_point(suite: dict, driver: str) -> dict:
 def dagger_rollouts(out, checkpoint, frames: int, beta: float, seed: int, preset, view: str, progress: bool):
     """Record ``frames`` frames of the model driving (expert with probability ``beta``), every frame
     labelled by the expert and tagged ``dagger``; resumes what ``out`` holds."""
-    from ..drive.backends import make_backend
-    from ..drive.drivers.dagger import DaggerDriver
-    from ..drive.drivers.expert import ExpertDriver
-    from ..drive.drivers.model import ModelDriver
-    from ..drive.loop import run_episode
-    from ..record.recorder import DatasetRecorder
     backend = make_backend("highway", scenario={"vehicles_count": preset.vehicles_count}, view=view)
     recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps,
                                extra={"view": view, "driver": "dagger", "beta": beta, "model": str(checkpoint),
@@ -68,15 +75,12 @@ def dagger_rollouts(out, checkpoint, frames: int, beta: float, seed: int, preset
 
 
 def _evaluate(models: dict, out: Path, preset, levels, view, workers, progress, log) -> dict:
-    from ..evaluation.benchmark import model_spec, run_suite
     return run_suite({k: model_spec(c) for k, c in models.items()}, levels, preset, out, view, workers, progress, log)
 
 
 def _train(data, kind, run_dir, preset, seed, progress, log) -> str:
     """Train on round 0's data (split and capped as the pipeline did, so every round validates on
     the same frames) plus every frame the rounds added (all of them train)."""
-    from ..learn.train import TrainConfig
-    from ..learn.train_one import train_one
     config = TrainConfig.from_preset(preset, model=kind, seed=seed, split_folders=1)
     return train_one(data, run_dir, config, progress, log)["checkpoint"]
 
@@ -87,7 +91,6 @@ DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "
 def iterations_folder(out: Path, levels, models) -> Path:
     """``out/iterations`` for the default levels and models, a folder named after them otherwise,
     so runs of different scope never share (or overwrite) each other's rounds."""
-    from ..evaluation.benchmark import level_names
     names, models = level_names(levels), sorted(models)
     if tuple(names) == DEFAULT_LEVELS and models == sorted(DEFAULT_MODELS):
         return out / "iterations"
@@ -96,7 +99,6 @@ def iterations_folder(out: Path, levels, models) -> Path:
 
 def _check_mix(data: Path, mix: dict) -> None:
     """A round's data must have been recorded with the mix this round asks for."""
-    from ..data.dataset import DatasetError, read_manifest
     if (data / "manifest.json").is_file():
         recorded = read_manifest(data).get("settings", {}).get("mix")
         if recorded is not None and recorded != mix:
@@ -106,7 +108,6 @@ def _check_mix(data: Path, mix: dict) -> None:
 
 def mix_round(root: Path, r: int, mix: dict, base_data, models: list, preset, seed, view, progress, log):
     """One round of the paper's way: collect with ``mix``, retrain every model on all data so far."""
-    from ..record.collect import collect
     _check_mix(root / f"round-{r}" / "data", mix)
     log(f"      mix round {r}: collect {preset.collect_frames // 2} frames with mix {mix}")
     collect(root / f"round-{r}" / "data", frames=preset.collect_frames // 2, seed=MIX_SEED_BASE * r, mix=mix,
@@ -117,7 +118,6 @@ def mix_round(root: Path, r: int, mix: dict, base_data, models: list, preset, se
 
 def dagger_round(root: Path, r: int, previous: dict, base_data, preset, seed, view, progress, log):
     """One DAgger round: each model's rollouts labelled by the expert, aggregated, retrained."""
-    from ..drive.drivers.dagger import beta_schedule
     out = {}
     for kind, ckpt in previous.items():
         beta = beta_schedule(r)
@@ -132,7 +132,6 @@ def dagger_round(root: Path, r: int, previous: dict, base_data, preset, seed, vi
 def run_iterations(out, base_models: dict, rounds: int = 3, ways=WAYS, preset=None, levels="cruise,traffic,curves",
                    seed: int = 0, view: str = DEFAULT_VIEW, workers: int = 1, progress: bool = True, log=print) -> dict:
     """Fig. 9 for both ways: ``base_models`` (kind -> round-0 checkpoint, trained on ``out/data``)."""
-    from ..evaluation.metrics import propose_mix
     preset, out = get_preset(preset), Path(out)
     root, base = iterations_folder(out, levels, base_models), out / "data"
     root.mkdir(parents=True, exist_ok=True)
@@ -161,7 +160,6 @@ def run_iterations(out, base_models: dict, rounds: int = 3, ways=WAYS, preset=No
 
 def write_fig9(root: Path, history: dict, notes: list, levels, preset) -> dict:
     """Fig. 9 over rounds as a PNG, a JSON of the intervals and a short Markdown page."""
-    from ..report.figures import display_name, plot_iterations, pyplot
     fig = plot_iterations(history)
     fig.savefig(root / "fig9.png", dpi=90)
     pyplot().close(fig)

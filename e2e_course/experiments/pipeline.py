@@ -11,15 +11,25 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controls import STEERING_MAX, THROTTLE_MAX
+from ..data.dataset import open_dataset
+from ..evaluation.benchmark import CONSTANT, EXPERT, level_names, model_spec, run_suite
+from ..evaluation.metrics import finite_json
 from ..files import atomic_write_json, shown
+from ..learn.diagnose import diagnose_checkpoint
+from ..learn.train import TrainConfig, prepare_indices
+from ..learn.train_one import train_one
+from ..learn.weights import cache_path
 from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
+from ..record.collect import collect
+from ..report.figures import display_name
+from ..report.run_report import first_traces, write_report
 
 MODEL_ORDER = ("pilotnet", "efficientnet_lite0", "vgg19")
 
 
 def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, list]:
     """(model kinds to train, notes): VGG-19 only with its ImageNet weights (or, asked for, random filters)."""
-    from ..learn.weights import cache_path
     kinds, notes = ["pilotnet", "efficientnet_lite0"], []
     if weights or cache_path().is_file():
         kinds.append("vgg19")
@@ -35,8 +45,6 @@ def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, li
 
 def baseline_val_loss(ds, preset, seed: int) -> float:
     """Validation MSE of always predicting the training frames' mean label: the bar to beat."""
-    from ..controls import STEERING_MAX, THROTTLE_MAX
-    from ..learn.train import TrainConfig, prepare_indices
     train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
     y = ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)
     return float(((y[val_idx] - y[train_idx].mean(0)) ** 2).mean())
@@ -44,9 +52,6 @@ def baseline_val_loss(ds, preset, seed: int) -> float:
 
 def diagnostics(data, training: dict, preset, seed: int) -> dict:
     """The steering-bias diagnostic of every model on the validation frames."""
-    from ..data.dataset import open_dataset
-    from ..learn.diagnose import diagnose_checkpoint
-    from ..learn.train import TrainConfig, prepare_indices
     ds = open_dataset(data)
     _, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
     return {kind: diagnose_checkpoint(t["checkpoint"], ds, val_idx) for kind, t in training.items()}
@@ -60,11 +65,6 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     ``workers``: evaluation processes (default: one per CPU core, at most 4)."""
     import os
     workers = workers or min(os.cpu_count() or 1, 4)
-    from ..evaluation.benchmark import CONSTANT, EXPERT, level_names, model_spec, run_suite
-    from ..record.collect import collect
-    from ..evaluation.metrics import finite_json
-    from ..report.figures import display_name
-    from ..report.run_report import first_traces, write_report
     p, out = get_preset(preset), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
@@ -73,8 +73,6 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     kinds, notes = plan_models(weights, allow_random_init)
     for note in notes:
         log("      NOTE: " + note)
-    from ..learn.train import TrainConfig
-    from ..learn.train_one import train_one
     training = {k: train_one(out / "data", out / k, TrainConfig.from_preset(
                     p, model=k, seed=seed, weights=weights if k == "vgg19" else None,
                     allow_random_init=allow_random_init), progress, log) for k in kinds}
@@ -91,7 +89,6 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
                 "diagnostics": {k: {kk: v for kk, v in d.items() if not kk.endswith("_steering")} for k, d in diag.items()}}
     atomic_write_json(out / "metrics.json", finite_json(_without_traces(combined)))
     log("[5/5] report")
-    from ..data.dataset import open_dataset
     info = {"preset": p.name, "view": view, "frames": c.frames, "episodes": c.episodes, "data": "data",
             "eval_episodes": p.eval_episodes, "eval_seconds": p.eval_seconds, "gain": gain, "cap": throttle_cap,
             "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}

@@ -19,8 +19,27 @@ import numpy as np
 import torch
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
-from .methods import METHODS, OUTPUTS, ExplainError
-from ..drive.loop import Observer
+from ..data.dataset import dataset_view, open_dataset
+from ..data.preprocess import PreprocessConfig, preprocess_batch
+from ..drive.backends import make_backend
+from ..drive.drivers.expert import ExpertDriver, parse_mix
+from ..drive.loop import Observer, run_episode
+from ..learn.checkpoint import load_model
+from ..learn.models import DISPLAY_NAMES
+from ..plotting import pyplot
+from ..presets import get_preset
+from ..sim.dashcam import CLASSES, SKY
+from .methods import (
+    METHODS,
+    OUTPUTS,
+    ExplainError,
+    conv_stack,
+    crop_class_map,
+    gradcam_layer,
+    overlay,
+    saliency,
+    saliency_by_class,
+)
 
 METHOD_LABELS = {"vbp": "VisualBackProp", "gradcam": "Grad-CAM", "occlusion": "occlusion"}
 # The expert's three strategies, in the order the notebook reports them, and how it names them.
@@ -105,7 +124,6 @@ def pick_indices(strategies, n: int) -> np.ndarray:
 def frames_from_dataset(dataset, n: int) -> FrameSet:
     """``n`` frames of a recorded dataset (a folder or an opened one), spread over its strategies.
     Recorded datasets keep no class maps: saliency by class needs :func:`drive_expert`."""
-    from ..data.dataset import dataset_view, open_dataset
     ds = open_dataset(dataset) if not hasattr(dataset, "frames_at") else dataset
     idx = pick_indices(ds.strategies, n)
     return FrameSet(ds.frames_at(idx), ds.strategies[idx], ds.controls[idx].astype(np.float32),
@@ -170,10 +188,6 @@ def drive_expert(seed: int = 0, per_strategy: int = 8, every: int = 5, mix=None,
     Episodes last the preset's collection episode and cycle through the start lanes; at most
     ``max_episodes`` are driven, so a strategy the mix leaves out ends the drive with fewer frames.
     """
-    from ..drive.backends import make_backend
-    from ..drive.drivers.expert import ExpertDriver, parse_mix
-    from ..drive.loop import run_episode
-    from ..presets import get_preset
     p = get_preset(preset)
     mix = parse_mix(mix)
     wanted = {g: per_strategy for g in GROUPS if mix[g] > 0}
@@ -203,7 +217,6 @@ def drive_expert(seed: int = 0, per_strategy: int = 8, every: int = 5, mix=None,
 def recolour_sky(frames: np.ndarray, class_maps: np.ndarray, rgb=(150, 120, 200)) -> np.ndarray:
     """The frames with every sky pixel painted ``rgb``: a change the driving should not depend on
     (the irrelevant change of the input-sensitivity check, notebook 06)."""
-    from ..sim.dashcam import SKY
     out = np.array(frames, copy=True)
     out[np.asarray(class_maps) == SKY] = np.asarray(rgb, np.uint8)
     return out
@@ -235,7 +248,6 @@ class Explainer:
 
     def __init__(self, model, config, method: str = "vbp", output=0, name: str | None = None,
                  threads: int | None = None, batch: int = 16):
-        from .methods import conv_stack
         self.model, self.config = model.eval(), config
         self.method, self.output = check_method(method), check_output(output)
         self.name, self.threads, self.batch = name or type(model).__name__, threads, int(batch)
@@ -245,8 +257,6 @@ class Explainer:
 
     @classmethod
     def from_checkpoint(cls, path, method: str = "vbp", output=0, device="cpu") -> Explainer:
-        from ..learn.checkpoint import load_model
-        from ..data.preprocess import PreprocessConfig
         model, meta = load_model(path, device=device)
         kind = meta["model_kind"]
         return cls(model, PreprocessConfig.from_dict(meta["preprocess"]), method, output, kind,
@@ -259,7 +269,6 @@ class Explainer:
 
     # -- inputs and the region the model sees ------------------------------------------------
     def inputs(self, frames) -> torch.Tensor:
-        from ..data.preprocess import preprocess_batch
         frames = np.asarray(frames)
         device = next(self.model.parameters()).device
         return preprocess_batch(frames if frames.ndim == 4 else frames[None], self.config).to(device)
@@ -281,7 +290,6 @@ class Explainer:
 
     def class_maps(self, class_maps) -> np.ndarray:
         """Full-frame class maps cropped and resized exactly as the frames are (model input size)."""
-        from .methods import crop_class_map
         class_maps = np.asarray(class_maps)
         top, bottom, left, right = self.crop_box(class_maps.shape[-2:])
         return crop_class_map(class_maps, top, bottom, left, right, self.config.out_height, self.config.out_width)
@@ -290,7 +298,6 @@ class Explainer:
     def layers_for(self, method: str, x) -> list | None:
         """The layers ``method`` reads: Grad-CAM's layer, found once on ``x`` (each call would
         otherwise run the model once more to find it); None for the others."""
-        from .methods import gradcam_layer
         if method != "gradcam":
             return None
         self._layer = self._layer or gradcam_layer(self.model, x[:1])
@@ -298,7 +305,6 @@ class Explainer:
 
     def maps_of_inputs(self, x, method: str | None = None) -> np.ndarray:
         """(N, 66, 200) maps of pre-processed inputs ``x`` (:meth:`inputs`), ``batch`` at a time."""
-        from .methods import saliency
         method = method or self.method
         layers = self.layers_for(method, x)
         with torch_threads(self.threads):
@@ -320,7 +326,6 @@ class Explainer:
         """The frame with the map in a colour map over the region the model sees and the rest dimmed."""
         import cv2
 
-        from .methods import overlay
         frame = np.asarray(frame)
         if saliency_map is None:
             saliency_map = self.maps(frame)[0]
@@ -367,8 +372,6 @@ def class_shares(maps, class_maps, strategies=None) -> Shares:
     """:func:`explain.saliency_by_class` over all frames and over each strategy present
     (lane keeping, recovery, braking); ``class_maps`` already at the maps' size
     (:meth:`Explainer.class_maps`)."""
-    from ..sim.dashcam import CLASSES
-    from .methods import saliency_by_class
     maps, class_maps = np.asarray(maps), np.asarray(class_maps)
     strategies = np.full(len(maps), "all") if strategies is None else np.asarray(strategies)
     empty = maps.reshape(len(maps), -1).max(axis=1) <= 0
@@ -395,7 +398,6 @@ def where_it_looks(explainers_by_model: dict, frames: FrameSet, methods=METHODS)
 def format_shares(results: dict, classes=SHARE_CLASSES) -> str:
     """The saliency-by-class table as text: per model, method and strategy, each class as
     "saliency share / pixel share" in percent (notebook 06, ``e2e-course explain``)."""
-    from ..learn.models import DISPLAY_NAMES
     head = f"{'model':19} {'method':15} {'frames':13} {'n (empty)':>9}" + "".join(f"{c:>13}" for c in classes)
     lines = [head, "-" * len(head)]
     for model, by_method in results.items():
@@ -410,7 +412,6 @@ def format_shares(results: dict, classes=SHARE_CLASSES) -> str:
 def plot_class_shares(shares: Shares, title: str = "", classes=SHARE_CLASSES, ax=None):
     """Bars of the saliency share per class for each strategy, beside the class's share of the
     pixels (grey): a bar above the grey one is looked at more than its size (notebook 06)."""
-    from ..plotting import pyplot
     plt = pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3))
@@ -444,8 +445,6 @@ def plot_maps(frames, maps_by_row: dict, explainer: Explainer, titles=None, size
     """A grid: the region each frame shows the model (top row), then one row of overlays per entry
     of ``maps_by_row`` (label -> (N, 66, 200) maps), and with ``shares`` (:class:`Shares`) the
     saliency-by-class bars below (notebook 06, ``e2e-course explain``'s summary figure)."""
-    from .methods import overlay
-    from ..plotting import pyplot
     plt = pyplot()
     seen = explainer.seen(frames)
     rows = [("model input", None)] + list(maps_by_row.items())

@@ -370,7 +370,7 @@ def gradcam_layer(model: nn.Module, x, layers=None) -> nn.Module:
         return _resolve_layers(model, layers)[-1]
     x = _prepare_input(model, x)[:1]
     with _inference_mode(model):
-        events, points = _trace(model, x, None)
+        events, points = _trace(model, x, layers=None)
     return events[points[-1]].module
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..controls import STEERING_MAX, THROTTLE_MAX, Controls
 from ..errors import CourseError
+from ..files import atomic_write_json
 from .deps import require
 
 DEFAULT_PATH = Path(os.environ.get("E2E_COURSE_GAMEPAD", Path.home() / ".e2e_course" / "gamepad.json"))
@@ -169,7 +170,6 @@ class PadMapping:
             raise GamepadError(f"{source}: {exc}") from None
 
     def save(self, path=DEFAULT_PATH) -> Path:
-        from ..files import atomic_write_json
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(path, self.to_dict())

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .capture import ScreenCapture
+
 SHOW = """
 import sys
 import numpy as np
@@ -83,7 +85,6 @@ class VirtualScreen:
 
     def _wait_shown(self, image, pos, tries: int = 100) -> None:
         """The server may paint a moment after flip(): poll until the pixels are there."""
-        from .capture import ScreenCapture
         h, w = image.shape[:2]
         with ScreenCapture(region=(pos[0], pos[1], w, h), display=self.display, backend="mss") as cap:
             for _ in range(tries):

@@ -259,7 +259,7 @@ def load_efficientnet_lite0(module: nn.Module, path: str | os.PathLike | None = 
     check_state(state, str(path))
     target.load_state_dict({k: state[k] for k in target.state_dict()}, strict=True)
     sha = file_sha256(path)
-    return BackboneInfo(source, f"{ARCH}:sha256:{sha[:16]}", str(path), sha, sha[:16], True)
+    return BackboneInfo(source, f"{ARCH}:sha256:{sha[:16]}", path=str(path), sha256=sha, short_hash=sha[:16])
 
 
 def random_init(module: nn.Module, seed: int = 0) -> BackboneInfo:
@@ -280,4 +280,4 @@ def random_init(module: nn.Module, seed: int = 0) -> BackboneInfo:
             elif isinstance(m, nn.Linear):
                 m.weight.uniform_(-1 / math.sqrt(m.out_features), 1 / math.sqrt(m.out_features))
                 m.bias.zero_()
-    return BackboneInfo("random-init", f"{ARCH}:random-init:seed={seed}", None, None, None, False)
+    return BackboneInfo("random-init", f"{ARCH}:random-init:seed={seed}", pretrained=False)

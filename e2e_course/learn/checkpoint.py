@@ -23,6 +23,7 @@ from .._version import __version__
 from ..errors import CourseError
 from ..files import atomic_write_bytes
 from .models import MODEL_KINDS, ModelError, build_model, is_transfer, model_kind
+from .weights import WeightsError, restore_backbone
 
 FORMAT = "e2e_course.learn.checkpoint"
 FORMAT_VERSION = 2          # 2: transfer models keep their head only
@@ -140,7 +141,6 @@ def load_trained_state(model, state: dict, path="checkpoint") -> None:
 def model_from_checkpoint(obj: dict, path="checkpoint"):
     """Build the model described by a loaded checkpoint: its trained weights, and for a transfer
     model the frozen backbone rebuilt from the weights it was trained with."""
-    from .weights import WeightsError, restore_backbone
     meta = obj["meta"]
     try:
         model = build_model(meta["model_kind"], **meta["model_config"])

@@ -12,6 +12,10 @@ import numpy as np
 import torch
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
+from ..data.dataset import open_dataset
+from ..data.preprocess import PreprocessConfig, preprocess_batch
+from .checkpoint import load_model
+from .models import is_transfer
 
 STRAIGHT_STEER = 3.0        # paper units: the expert's wheel within +-3 of 100 counts as straight
 
@@ -20,8 +24,6 @@ STRAIGHT_STEER = 3.0        # paper units: the expert's wheel within +-3 of 100 
 def predict_frames(model, meta: dict, ds, indices, batch_size: int = 128, cache_dir=None) -> np.ndarray:
     """(N, 2) predictions in paper units for frames ``indices`` of ``ds``; a transfer model reads the
     cached features of its training run (computed if missing) and runs only its head."""
-    from .models import is_transfer
-    from ..data.preprocess import PreprocessConfig, preprocess_batch
     config = PreprocessConfig.from_dict(meta["preprocess"])
     indices = np.asarray(indices, np.int64)
     device = next(model.parameters()).device
@@ -51,8 +53,6 @@ def steering_bias(ds, indices, pred: np.ndarray) -> dict:
 
 def diagnose_checkpoint(checkpoint, data, indices, cache_dir=None) -> dict:
     """:func:`steering_bias` of a checkpoint on frames ``indices`` of dataset ``data``."""
-    from .checkpoint import load_model
-    from ..data.dataset import open_dataset
     ds = data if hasattr(data, "frames_at") else open_dataset(data)
     model, meta = load_model(checkpoint)
     return steering_bias(ds, indices, predict_frames(model, meta, ds, indices, cache_dir=cache_dir))

@@ -25,10 +25,11 @@ import numpy as np
 import torch
 
 from ..data.augment import darken, flip, lateral_axis
-from .checkpoint import dataset_hash
-from ..data.dataset import dataset_view
+from ..data.dataset import dataset_view, open_dataset
+from ..data.preprocess import preprocess_batch
 from ..errors import CourseError
 from ..files import atomic_save_npy, atomic_write_json
+from .checkpoint import dataset_hash
 from .models import feature_shape
 
 FORMAT_VERSION = 2
@@ -66,7 +67,7 @@ def apply_variant(frames: np.ndarray, variant: str, axis: int, factors=None) -> 
         if "flip" in variant:
             f, _ = flip(f, np.zeros(2, np.float32), axis)
         if "dark" in variant:
-            f, _ = darken(f, None, float(factors[k]) if factors is not None else float(np.mean(DARK_RANGE)))
+            f, _ = darken(f, controls=None, factor=float(factors[k]) if factors is not None else float(np.mean(DARK_RANGE)))
         out.append(f)
     return np.stack(out) if out else frames
 
@@ -132,7 +133,6 @@ def compute_features(frames_fn, indices, features, config, variant: str, axis: i
     (mixed precision on CUDA: the features are stored as float16 anyway)."""
     from tqdm.auto import tqdm
 
-    from ..data.preprocess import preprocess_batch
     indices = np.asarray(indices, np.int64)
     device = torch.device(device)
     out = np.empty((len(indices), *feature_shape(features, config.output_shape)), STORE_DTYPE)
@@ -194,7 +194,6 @@ def _parts(ds, idx):
     features are cached on their own, so a dataset that grows by a folder computes only the new one."""
     if len(ds.roots) == 1:
         return [(ds, idx)]
-    from ..data.dataset import open_dataset
     out, start = [], 0
     for root in ds.roots:
         part = open_dataset(root)

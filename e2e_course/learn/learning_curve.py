@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..data.dataset import open_dataset
 from ..presets import get_preset
+from .train import TrainConfig, prepare_indices, train
 
 
 def subset_sizes(train_frames: int, sizes=(500, 2_000, 10_000)) -> list[int]:
@@ -22,8 +24,6 @@ def subset_sizes(train_frames: int, sizes=(500, 2_000, 10_000)) -> list[int]:
 def learning_curve(data, out, kinds=("pilotnet", "efficientnet_lite0"), sizes=(500, 2_000, 10_000), preset=None,
                    seed: int = 0, progress: bool = False, log=None) -> dict:
     """kind -> [(training frames, best validation loss, train seconds)]; runs kept under ``out`` (resumed)."""
-    from ..data.dataset import open_dataset
-    from .train import TrainConfig, prepare_indices, train
     p = get_preset(preset)
     ds = open_dataset(data)
     side, _, _ = prepare_indices(ds, TrainConfig.from_preset(p, seed=seed, balance=None, train_frames=10 ** 9))

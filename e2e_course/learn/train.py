@@ -29,8 +29,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.augment import Augmenter
 from ..data.balance import BalanceConfig, balance
+from ..data.dataset import DrivingDataset, dataset_view, open_dataset
+from ..data.loader import FrameDataset, make_loader, split_by_episode
+from ..data.preprocess import config_for_dataset
+from ..errors import CourseError
+from ..files import atomic_write_bytes, atomic_write_json, shown
+from ..presets import get_preset
 from .checkpoint import (
     CheckpointError,
     check_compatible,
@@ -40,16 +47,10 @@ from .checkpoint import (
     make_meta,
     save_checkpoint,
 )
-from ..controls import STEERING_MAX, THROTTLE_MAX
-from ..data.loader import FrameDataset, make_loader, split_by_episode
-from ..data.dataset import DrivingDataset, dataset_view, open_dataset
 from .device import pick_device
 from .distributed import Context, all_finite, barrier, context, start, stop, sum_all, wrap
-from ..errors import CourseError
-from ..files import atomic_write_bytes, atomic_write_json, shown
+from .features import cached_features
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
-from ..data.preprocess import config_for_dataset
-from ..presets import get_preset
 
 # The colour pipeline per model (notebook 03 explains the choice for the transfer models).
 DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet", "efficientnet_lite0": "rgb"}
@@ -197,7 +198,7 @@ def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainCon
                                 num_workers=workers, **share):
             yield x.to(device, non_blocking=True), y.to(device, non_blocking=True)
 
-    val_loader = make_loader(FrameDataset(ds, val_idx, pre, None), batch_size=config.batch_size, shuffle=False,
+    val_loader = make_loader(FrameDataset(ds, val_idx, pre), batch_size=config.batch_size, shuffle=False,
                              **share)
     return Inputs(model, epoch, lambda: ((x.to(device), y.to(device)) for x, y in val_loader),
                   math.ceil(len(train_idx) / config.batch_size))
@@ -250,7 +251,6 @@ def variant_probabilities(variants, aug: Augmenter) -> dict:
 def feature_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, weights_info,
                    cache_dir, progress, log, ctx=Context()) -> Inputs:
     """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
-    from .features import cached_features
     if augmenter.p_shift > 0 or augmenter.p_shadow > 0:
         raise TrainError("cached features cover flip and darkening only; set feature_cache=False to train a "
                          "transfer model with shift or shadow augmentation")

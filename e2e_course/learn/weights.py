@@ -25,6 +25,8 @@ from torch import nn
 from ..errors import CourseError
 from ..files import file_sha256
 from ..files import read_state_dict as _read_file
+from .backbones import BackboneMissing, load_efficientnet_lite0
+from .backbones import random_init as lite_random_init
 
 WEIGHTS_NAME = "VGG19_Weights.IMAGENET1K_V1"
 
@@ -93,7 +95,7 @@ def load_file(features: nn.Module, path, source: str = "file") -> WeightsInfo:
     """Load VGG-19 conv weights from a state_dict file into ``features``."""
     path = Path(path)
     features.load_state_dict(_vgg_features_state(read_state_dict(path), path, features.state_dict()))
-    return WeightsInfo("vgg19", source, f"vgg19:sha256:{file_sha256(path)[:16]}", str(path), True)
+    return WeightsInfo("vgg19", source, f"vgg19:sha256:{file_sha256(path)[:16]}", path=str(path))
 
 
 def random_init(features: nn.Module, seed: int = 0) -> WeightsInfo:
@@ -104,7 +106,7 @@ def random_init(features: nn.Module, seed: int = 0) -> WeightsInfo:
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
                 nn.init.zeros_(m.bias)
-    return WeightsInfo("vgg19", "random-init", f"vgg19:random-init:seed={seed}", None, False, seed)
+    return WeightsInfo("vgg19", "random-init", f"vgg19:random-init:seed={seed}", pretrained=False, seed=seed)
 
 
 MISSING_HELP = ("ImageNet weights for VGG-19 ({name}) are not available: no --weights PATH given and "
@@ -138,8 +140,6 @@ def load_vgg19_weights(model, path=None, allow_random_init: bool = False, seed: 
 # -- EfficientNet-Lite0 -----------------------------------------------------------------------------
 def load_efficientnet_weights(model, path=None, allow_random_init: bool = False, seed: int = 0) -> WeightsInfo:
     """Fill ``model.features`` with the packaged ImageNet weights (or ``path``)."""
-    from .backbones import BackboneMissing, load_efficientnet_lite0
-    from .backbones import random_init as lite_random_init
     try:
         info = load_efficientnet_lite0(model, path)
     except BackboneMissing:
@@ -164,9 +164,8 @@ def random_backbone(model, seed: int = 0) -> WeightsInfo:
     """Seeded random filters in a transfer model's backbone (the "random filters" comparison)."""
     if model.kind == "vgg19":
         return random_init(model.features, seed)
-    from .backbones import random_init as lite_random_init
     info = lite_random_init(model, seed)
-    return WeightsInfo("efficientnet_lite0", info.source, info.identity, None, False, seed)
+    return WeightsInfo("efficientnet_lite0", info.source, info.identity, pretrained=False, seed=seed)
 
 
 def restore_backbone(model, stored: dict) -> WeightsInfo:

@@ -9,13 +9,14 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from ..drive.backends import make_backend
 from ..controls import STEERING_MAX, Controls
 from ..data.dataset import MANIFEST, DatasetError
+from ..drive.backends import make_backend
 from ..drive.drivers.expert import WHEELBASE, ExpertDriver, parse_mix
-from ..sim.env import STEERING_RANGE
 from ..drive.loop import Observer, run_episode
+from ..files import atomic_write_json
 from ..presets import CONDITIONS, DEFAULT_VIEW, get_preset
+from ..sim.env import STEERING_RANGE
 from .recorder import DatasetRecorder
 from .recorder_process import ProcessRecorder
 
@@ -238,7 +239,6 @@ def collect_parallel(out, frames: int, workers: int, seed: int, mix, preset, lab
 def _parts_manifest(root: Path, workers: int) -> list[str]:
     """The worker folders of ``root``, written (atomically) the first time; another worker count
     than the dataset was started with is refused before anything is written."""
-    from ..files import atomic_write_json
     parts = [f"workers/w{k}" for k in range(workers)]
     path = root / MANIFEST
     if path.is_file():

@@ -34,8 +34,8 @@ from ..data.dataset import (
     read_manifest,
     shard_paths,
 )
-from ..files import atomic_save_npy, atomic_write_json, fsync_dir
 from ..drive.loop import Observer
+from ..files import atomic_save_npy, atomic_write_json, fsync_dir
 
 UNITS = {"steering": "-100 (left) .. 100 (right)", "throttle": "-60 (full brake) .. 60 (full throttle)",
          "speed": "m/s", "lateral_offset": "m, + = right of lane centre", "heading_error": "rad",

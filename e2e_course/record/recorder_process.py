@@ -20,8 +20,8 @@ import numpy as np
 
 from ..data.dataset import DatasetError
 from ..drive.loop import Observer
-from .recorder import DatasetRecorder, departures, meta_row
 from ..sim.render_process import PendingFrame, RenderProcess
+from .recorder import DatasetRecorder, departures, meta_row
 
 _ids = itertools.count()
 SHARD_FRAMES = 300     # chunks merged every 20 s of driving, beside the simulation: the last wait stays short

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..evaluation.stats import summarise
+from ..learn.models import DISPLAY_NAMES
 from ..plotting import pyplot
 
 COLOURS = {"pilotnet": "tab:blue", "efficientnet_lite0": "tab:purple", "vgg19": "tab:orange",
@@ -17,7 +19,6 @@ COLOURS = {"pilotnet": "tab:blue", "efficientnet_lite0": "tab:purple", "vgg19": 
 
 def display_name(name: str, pretrained: bool | None = True) -> str:
     """"PilotNet", "EfficientNet-Lite0", "VGG-19 (random filters)", "expert", ..."""
-    from ..learn.models import DISPLAY_NAMES
     base = DISPLAY_NAMES.get(name, name)
     return base + (" (random filters)" if pretrained is False else "")
 
@@ -62,7 +63,6 @@ def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labe
 
 def plot_suite(suite: dict, labels: dict | None = None, axes=None):
     """Median time to failure and autonomy per level and driver, with 95 % bootstrap intervals."""
-    from ..evaluation.stats import summarise
     plt = pyplot()
     levels = list(suite["levels"])
     drivers = list(next(iter(suite["levels"].values()))["drivers"])

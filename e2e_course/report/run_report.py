@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import display_name, plot_loss_curves, plot_steering_bias, plot_suite, plot_traces, pyplot
+from ..evaluation.stats import compare_runs, summarise
 from ..files import atomic_write_text
+from .figures import display_name, plot_loss_curves, plot_steering_bias, plot_suite, plot_traces, pyplot
 
 
 def _fmt(iv, unit: str = "") -> str:
@@ -20,7 +21,6 @@ def _fmt(iv, unit: str = "") -> str:
 
 def suite_table(suite: dict, labels: dict | None = None) -> str:
     """Per level and driver: median and mean time to failure and autonomy, each with its 95 % interval."""
-    from ..evaluation.stats import summarise
     labels = labels or {}
     rows = ["| level | driver | median TTF (s) | mean TTF (s) | autonomy % | collisions | departures | failure kinds |",
             "|---|---|---|---|---|---|---|---|"]
@@ -36,7 +36,6 @@ def suite_table(suite: dict, labels: dict | None = None) -> str:
 
 def comparison_lines(suite: dict, a: str, b: str, labels: dict | None = None) -> list[str]:
     """One line per level: the paired difference of ``b`` over ``a`` (same seeds), measured or not."""
-    from ..evaluation.stats import compare_runs
     labels = labels or {}
     lines = []
     for level, res in suite["levels"].items():

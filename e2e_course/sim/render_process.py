@@ -35,8 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import pose_of
 from ..errors import CourseError
+from .camera import pose_of
+from .dashcam import DashcamRenderer, Lighting
+from .road import CourseRoadNetwork
 
 _serials = itertools.count(1)
 # a vehicle's serial number, kept beside it: touching a vehicle's __dict__ would make every
@@ -73,7 +75,6 @@ def network_from_message(data: bytes):
     from highway_env.road.lane import lane_from_config
     from highway_env.road.road import RoadNetwork
 
-    from .road import CourseRoadNetwork
     graph, index = pickle.loads(data)
     network = CourseRoadNetwork() if index else RoadNetwork()
     for a, ends in graph.items():
@@ -101,7 +102,6 @@ class _View:
     """One simulator's scene in the render process: its renderer (lighting), road and vehicles."""
 
     def __init__(self, lighting: str, shadows: float):
-        from .dashcam import DashcamRenderer, Lighting
         self.renderer = DashcamRenderer(lighting=Lighting(time_of_day=lighting, shadows=shadows))
         self.road, self.ego, self.bodies = None, _Body(), {}
 
@@ -386,7 +386,6 @@ class ProcessDashcamView:
     :class:`PendingFrame` s. Same frames as :class:`~e2e_course.sim.views.DashcamView`."""
 
     def __init__(self, sim, lighting: str = "day", shadows: float = 0.0):
-        from .dashcam import DashcamRenderer
         self.sim = sim
         self.frame_shape = DashcamRenderer().frame_shape
         self.process = RenderProcess.shared()

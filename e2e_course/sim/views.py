@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from ..errors import CourseError
+from .dashcam import DashcamRenderer, Lighting
 
 VIEWS = ("dashcam", "heading", "world")
 TOPDOWN_SHAPE = (66, 232, 3)
@@ -81,7 +82,6 @@ class DashcamView:
     """The driver's-eye camera (:class:`~e2e_course.sim.dashcam.DashcamRenderer`) on the simulator's ego."""
 
     def __init__(self, sim, lighting: str = "day", shadows: float = 0.0, seed: int = 0):
-        from .dashcam import DashcamRenderer, Lighting
         self.sim = sim
         self.renderer = DashcamRenderer(lighting=Lighting(time_of_day=lighting, shadows=shadows), seed=seed)
         self.frame_shape = self.renderer.frame_shape

@@ -36,6 +36,7 @@ import numpy as np
 from ...controls import Controls
 from ...gta.capture import ScreenCapture
 from ...gta.deps import CaptureError
+from ...gta.keys import KeyPoller
 from ...gta.vpad import SafePad, VirtualPad, open_virtual_pad
 from .base import DrivingStatus, Observation
 
@@ -109,7 +110,6 @@ class GTABackend:
     def _supervisor_key(key):
         if key is None or not isinstance(key, str):
             return key                     # None, or an object with poll() (tests)
-        from ...gta.keys import KeyPoller
         if key == "auto":
             try:
                 return KeyPoller("F8")

@@ -12,8 +12,8 @@ import gymnasium as gym
 import numpy as np
 
 from ...controls import Controls
-from ...sim.env import ENV_ID
 from ...presets import DEFAULT_VIEW
+from ...sim.env import ENV_ID
 from .base import DrivingStatus, Observation
 
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..backends.base import Observation
 from ...controls import Controls
 from ...presets import CONSTANT_THROTTLE
+from ..backends.base import Observation
 
 
 @dataclass

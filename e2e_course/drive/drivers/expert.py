@@ -17,11 +17,11 @@ import math
 
 import numpy as np
 
-from ..backends.base import Observation
 from ...controls import Controls
-from ...sim.env import throttle_for_acceleration
 from ...errors import CourseError
 from ...presets import DEFAULT_MIX
+from ...sim.env import throttle_for_acceleration
+from ..backends.base import Observation
 from .base import Driver, DriverOutput
 
 WHEELBASE = 5.0          # highway-env's kinematic car: heading rate ~ v * delta / length

@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from ..backends.base import Observation
 from ...controls import NEUTRAL
-from ...gta.gamepad import UNTAGGED, next_strategy
+from ...gta.gamepad import UNTAGGED, init_pygame, next_strategy
+from ..backends.base import Observation
 from .base import Driver, DriverOutput
 
 
@@ -135,7 +135,6 @@ class GamepadDriver(Driver):
     def _display(self, frame: np.ndarray, controls) -> None:
         if not self._show:
             return
-        from ...gta.gamepad import init_pygame
         pygame = init_pygame()
         img = np.rot90(frame, self._rotate) if self._rotate else frame
         size = (img.shape[1] * self.scale, img.shape[0] * self.scale)

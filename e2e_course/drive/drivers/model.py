@@ -13,7 +13,9 @@ import numpy as np
 import torch
 
 from ...controls import FULL_BRAKE, STEERING_MAX, THROTTLE_MAX, Controls
+from ...data.preprocess import PreprocessConfig, PreprocessError, preprocess
 from ...errors import CourseError
+from ...learn.checkpoint import load_model
 from ...presets import STEERING_GAIN, THROTTLE_CAP
 from .base import Driver, DriverOutput
 
@@ -27,8 +29,6 @@ class ModelDriver(Driver):
 
     def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
                  model=None, meta=None, cpu_threads: int | None = None):
-        from ...learn.checkpoint import load_model
-        from ...data.preprocess import PreprocessConfig
         if model is None:
             from ...learn.device import pick_device
             device = pick_device(device)
@@ -51,7 +51,6 @@ class ModelDriver(Driver):
     def check_backend(self, backend) -> None:
         """Fail before driving if this checkpoint cannot take the backend's frames: another view,
         another frame size or backend, or a crop that does not fit."""
-        from ...data.preprocess import PreprocessError, preprocess
         trained_view, view = self.meta.get("view"), getattr(backend, "view", None)
         if trained_view is not None and view is not None and trained_view != view:
             raise ModelMismatchError(f"checkpoint was trained on the {trained_view!r} view, the backend shows "
@@ -83,7 +82,6 @@ class ModelDriver(Driver):
 
     @torch.inference_mode()
     def predict(self, frame: np.ndarray) -> tuple[float, float]:
-        from ...data.preprocess import preprocess
         x = preprocess(frame, self.config)[None].to(self.device)
         threads = torch.get_num_threads()
         if self.device.type == "cpu" and self.cpu_threads:
