@@ -13,7 +13,7 @@ def verdict(ok: bool, right: str, hint: str) -> bool:
     return ok
 
 
-def right(why: str) -> bool:
+def correct(why: str) -> bool:
     """Print "right: <why>" and return True."""
     return verdict(ok=True, right=why, hint="")
 

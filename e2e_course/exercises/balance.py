@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from .answers import integer, not_yet, right
+from .answers import correct, integer, not_yet
 
 EXERCISE_PITCH_DEG = 3.0          # exercise 1: a camera pitched less than the default 5.3 deg
 
@@ -24,7 +24,7 @@ def check_crop_rows(top, bottom, pitch_deg: float = EXERCISE_PITCH_DEG) -> bool:
     cam = Camera(pitch_deg=pitch_deg)
     want_t, want_b = cam.crop_rows()
     if (t, b) == (want_t, want_b):
-        return right(f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
+        return correct(f"rows {want_t}:{want_b}: the horizon is at cy - f tan(pitch) = {cam.horizon_row:.2f}, "
                              f"the first ground row {cam.first_ground_row}, minus 6 rows for the tops of far cars; "
                              f"{want_b - want_t} rows, stretched to 66 by the resize")
     if b != want_b:
@@ -49,7 +49,7 @@ def check_flip_axes(dashcam_axis, heading_axis) -> bool:
         return not_yet("give two axes, each 0 (rows) or 1 (columns)")
     want = lateral_axis("dashcam"), lateral_axis("heading")
     if (d, h) == want:
-        return right("the car's left and right are the dashcam's columns but the top-down frame's rows "
+        return correct("the car's left and right are the dashcam's columns but the top-down frame's rows "
                              "(its road runs to the right): flip the wrong one and the road ends up behind the car "
                              "or the sky under it")
     if (d, h) == want[::-1]:
@@ -76,7 +76,7 @@ def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
     config = config or BalanceConfig(hist_bins=21)
     idx, report = balance_dataset(ds, config, seed=seed)
     if count == len(idx):
-        return right(f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}")
+        return correct(f"{len(idx)} of {len(ds)} frames: {', '.join(f'{s} -> {k}' for s, k in report.steps)}")
     if count == len(ds):
         return not_yet("that is the dataset before balancing")
     plain = len(balance_dataset(ds, BalanceConfig(), seed=seed)[0])
@@ -115,7 +115,7 @@ def check_dusk_factor(factor, seed: int = 0) -> bool:
         return not_yet("give one number, the factor passed to darken(frame, controls, factor)")
     want = dusk_factor(seed)
     if abs(f - want) <= 0.03:
-        return right(f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
+        return correct(f"about {want:.2f}: the mean brightness ratio; but dusk also tints the light orange and "
                              "changes the sky, which a uniform darken cannot, so it is an approximation")
     if f > 1:
         return not_yet("darken multiplies the brightness: a factor above 1 brightens")

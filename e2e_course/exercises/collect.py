@@ -6,7 +6,7 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import not_yet, number, pair, right
+from .answers import correct, not_yet, number, pair
 
 EXERCISE_POINT = (30.0, -2.0, 0.0)      # exercise 2: a ground point, car frame (m): ahead, right, up
 
@@ -23,7 +23,7 @@ def check_failure_limits(limits, lanes: int = 3, width: float = 3.5, car_width: 
         return not_yet("each lane needs two numbers: (left, right), left negative")
     want = {k: lane_limits(k, lanes, width, car_width) for k in range(lanes)}
     if all(abs(given[k][0] - want[k][0]) <= 0.01 and abs(given[k][1] - want[k][1]) <= 0.01 for k in want):
-        return right(f"{ {k: tuple(round(x, 2) for x in v) for k, v in want.items()} }: inside the road "
+        return correct(f"{ {k: tuple(round(x, 2) for x in v) for k, v in want.items()} }: inside the road "
                              "the whole car must be past the marking, (width + car)/2; at the road edge its "
                              "centre leaving the road, width/2, comes first")
     if any(given[k][0] > 0 or given[k][1] < 0 for k in given):
@@ -50,7 +50,7 @@ def check_projection(pixel, point=EXERCISE_POINT) -> bool:
     u, v = _pixel(cam, point)
     got_u, got_v = uv
     if abs(got_u - u) <= 0.5 and abs(got_v - v) <= 0.5:
-        return right(f"({u:.1f}, {v:.1f}): u = cx + f x/z, v = cy + f y/z with f = {cam.focal_px:.1f} px, "
+        return correct(f"({u:.1f}, {v:.1f}): u = cx + f x/z, v = cy + f y/z with f = {cam.focal_px:.1f} px, "
                              f"(cx, cy) = ({cam.cx}, {cam.cy})")
     if abs(got_u - v) <= 0.5 and abs(got_v - u) <= 0.5:
         return not_yet("u is the column (across), v the row (down): swap them")
@@ -80,7 +80,7 @@ def check_side_label(correction, shift_m: float = 0.5, speed: float = 20.0) -> b
         return not_yet("give one number in steering units (-100..100)")
     want = side_camera_label(Controls(0.0, 0.0), shift_m, speed).steering
     if abs(c - want) <= 0.2:
-        return right(f"{want:+.2f}: -100 x 5 m x pi^2 x d / (2 x 0.05 rad x (v x 2 s)^2); a camera to the "
+        return correct(f"{want:+.2f}: -100 x 5 m x pi^2 x d / (2 x 0.05 rad x (v x 2 s)^2); a camera to the "
                              "right sees the car too far right, so its label steers left")
     if abs(c + want) <= 0.2:
         return not_yet("right sign convention: the right camera's view says 'too far right', so steer left")

@@ -12,7 +12,7 @@ import json
 import math
 from pathlib import Path
 
-from .answers import not_yet, number, pair, right
+from .answers import correct, not_yet, number, pair
 
 PREDICTION = (0.8, -0.8)       # exercise 1: the normalised prediction (steering, throttle)
 
@@ -37,7 +37,7 @@ def check_gain_and_cap(course, other, prediction=PREDICTION) -> bool:
         return all(abs(x - y) < 0.05 for x, y in zip(a, b))
 
     if close(c, want_c) and close(o, want_o):
-        return right(f"course {want_c[0]:+g}, {want_c[1]:+g}; other reading {want_o[0]:+g}, {want_o[1]:+g}: "
+        return correct(f"course {want_c[0]:+g}, {want_c[1]:+g}; other reading {want_o[0]:+g}, {want_o[1]:+g}: "
                              "the gain pushes steering past full lock (clipped at 100); only the other reading "
                              "touches the brake")
     if abs(c[0] - s * 100 * STEERING_GAIN) < 0.05:
@@ -85,7 +85,7 @@ def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str 
     if not isinstance(answer, bool):
         return not_yet("answer True (measurably different) or False (no measurable difference)")
     if answer == d.measurable:
-        return right(f"{d.verdict} (difference {d.difference}, 95 % interval over {d.difference.n} seeds)")
+        return correct(f"{d.verdict} (difference {d.difference}, 95 % interval over {d.difference.n} seeds)")
     if d.measurable:
         return not_yet("the paired difference's 95 % interval excludes 0: look at compare_runs(...)"
                                   ".differences, not only at the two means")
@@ -111,5 +111,5 @@ def check_dagger_round(beta, expert_steps, labels_by, round_: int = 2, steps: in
     if labels_by.strip().lower() != "expert":
         return not_yet("the recorded label is always what the expert would do in the visited state, "
                                   "whoever drove that step")
-    return right(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, every "
+    return correct(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, every "
                          "frame labelled by the expert (the model's own states, corrected)")

@@ -6,7 +6,7 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import not_yet, number, right
+from .answers import correct, not_yet, number
 
 PAPER_REGION = (701, 141)          # width, height of the paper's grab, sky already cut off
 
@@ -19,7 +19,7 @@ def check_throttle_cap(full_throttle, full_brake) -> bool:
         return not_yet("give two numbers in paper units, e.g. check_throttle_cap(36, -60); try "
                                   "ModelDriver.controls_from_prediction or the table in section 7")
     if t == 36 and b == -60:
-        return right("the cap is 60 % of full forward throttle (36 of 60); braking is never capped")
+        return correct("the cap is 60 % of full forward throttle (36 of 60); braking is never capped")
     if t == 36:
         return not_yet(f"36 is right for throttle; but the cap does not touch braking: is {b:g} "
                                   "what a full-brake prediction becomes?")
@@ -51,7 +51,7 @@ def check_tag_mapping(mapping) -> bool:
         return not_yet(f"{off} are not D-pad buttons; the D-pad is {sorted(dpad)} in XBOX_BUTTONS order")
     if (mapping.pause_button, mapping.quit_button) != (7, 6):
         return not_yet("keep pause on Start (7) and quit on Back (6)")
-    return right(f"tags {mapping.tag_legend()}; the D-pad reads as buttons only through SDL's "
+    return correct(f"tags {mapping.tag_legend()}; the D-pad reads as buttons only through SDL's "
                          "GameController mapping")
 
 
@@ -71,7 +71,7 @@ def check_paper_region(region, window=(800, 600)) -> bool:
         return not_yet(f"centred in a {ww} px wide window the strip starts at (window width - 701) / 2")
     if top != want_top:
         return not_yet(f"its bottom edge is at top + {height}: that should be {wh} - 60")
-    return right(f"--window 'Grand Theft Auto V' --region {left} {top} {width} {height}; the capture refuses "
+    return correct(f"--window 'Grand Theft Auto V' --region {left} {top} {width} {height}; the capture refuses "
                          "it with the sizes named if the window is smaller")
 
 
@@ -88,7 +88,7 @@ def check_next_mix(mix, recorded=None, lane_departures: int = 5, collisions: int
     if any(number(mix[k]) is None for k in want):
         return not_yet("every value must be a number (percent)")
     if all(abs(float(mix[k]) - want[k]) < 0.5 for k in want):
-        return right(why)
+        return correct(why)
     return not_yet("which failure dominates? propose_mix moves 10 points from lane_center to the "
                               "strategy that teaches the answer to it")
 
@@ -111,4 +111,4 @@ def check_my_recording(path) -> bool:
     if missing:
         return not_yet(f"no frames tagged {missing}: press 1/2/3 (keyboard) or A/X/B (pad) while you "
                                   "drive each strategy")
-    return right(f"{len(ds)} frames by {settings.get('driver')}, all three strategies tagged")
+    return correct(f"{len(ds)} frames by {settings.get('driver')}, all three strategies tagged")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from .answers import not_yet, number, right
+from .answers import correct, not_yet, number
 
 CONSTANT_LIMIT_S = 60.0          # exercise 3 drives at most this long
 
@@ -50,7 +50,7 @@ def check_start_lanes(lanes, seeds=range(6)) -> bool:
     wrong = [s for s in seeds if int(given[s]) != truth[s]]
     if not wrong:
         counts = {k: list(truth.values()).count(k) for k in sorted(set(truth.values()))}
-        return right(f"start lanes {[truth[s] for s in seeds]} (lane: starts {counts}); a few seeds are "
+        return correct(f"start lanes {[truth[s] for s in seeds]} (lane: starts {counts}); a few seeds are "
                              "lopsided, which is why collect cycles the start lane episode by episode")
     if all(int(given[s]) == 3 - truth[s] for s in seeds):
         return not_yet("lane 0 is the leftmost lane: lane_index counts from the left (+ lateral = right)")
@@ -75,7 +75,7 @@ def check_steady_speeds(speed_at_23, speed_at_60) -> bool:
                                   "(e2e_course/env.py)")
     want_a, want_b = steady_speed(23.0), steady_speed(60.0)
     if abs(a - want_a) <= 0.5 and abs(b - want_b) <= 0.5:
-        return right(f"{want_a:.1f} m/s and {want_b:.0f} m/s: 4 m/s^2 x t/60 = 0.0025 v^2, and at full "
+        return correct(f"{want_a:.1f} m/s and {want_b:.0f} m/s: 4 m/s^2 x t/60 = 0.0025 v^2, and at full "
                              "throttle that is exactly highway-env's top speed (40 m/s)")
     if abs(a - want_a ** 2) < 5 or abs(b - want_b ** 2) < 5:
         return not_yet("that is v squared: take the square root")
@@ -121,5 +121,5 @@ def check_constant_failure(times) -> bool:
     if wrong:
         return not_yet(f"seed(s) {wrong}: drive env.step([0, 23/60]) until terminated is True and count "
                                   "steps / 15 (15 steps per simulated second)")
-    return right("no skill lasts seconds on the curved course: every trained model in notebook 04 "
+    return correct("no skill lasts seconds on the curved course: every trained model in notebook 04 "
                          "has to beat that")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .answers import not_yet, number, right
+from .answers import correct, not_yet, number
 
 # PilotNet's conv layers for a 66x200 input: (kernel, stride) of each, no padding.
 PILOTNET_CONVS = ((5, 2), (5, 2), (5, 2), (3, 1), (3, 1))
@@ -44,7 +44,7 @@ def check_vbp_map_sizes(sizes) -> bool:
         rows_in = want[i - 1][0] if i else 66
         return not_yet(f"layer {i + 1} ({k}x{k}, stride {s}) takes {rows_in} rows: (n - k) // s + 1 "
                                   f"is not {g[0]}")
-    return right(f"{want}: the deepest map is one row of 18, so Grad-CAM on it can only say which "
+    return correct(f"{want}: the deepest map is one row of 18, so Grad-CAM on it can only say which "
                          "columns matter; VisualBackProp brings back the rows from the shallower maps")
 
 
@@ -62,7 +62,7 @@ def check_sky_share(share, class_map, config) -> bool:
     seen = crop_class_map(class_map, top, bottom, left, right, config.out_height, config.out_width)
     want, whole = float((seen == SKY).mean()), float((class_map == SKY).mean())
     if abs(v - want) < 0.005:
-        return right(f"{want:.1%} of what the model sees is sky (the whole frame: {whole:.1%}); the crop "
+        return correct(f"{want:.1%} of what the model sees is sky (the whole frame: {whole:.1%}); the crop "
                              f"keeps rows {top}..{bottom} of {class_map.shape[0]}")
     if abs(v - whole) < 0.005:
         return not_yet(f"{whole:.1%} is the whole frame's sky; the model sees rows {top}..{bottom} only: "
@@ -85,7 +85,7 @@ def check_head_randomisation(vbp_correlation, gradcam_correlation) -> bool:
     if g >= 0.999:
         return not_yet("Grad-CAM unchanged? Its weights are the gradients of the output, which flow "
                                   "through the head: re-initialise model.fc and compute both maps again")
-    return right(f"VisualBackProp {v:.2f}: it never reads the head, so it cannot tell a trained head from "
+    return correct(f"VisualBackProp {v:.2f}: it never reads the head, so it cannot tell a trained head from "
                          f"a random one; Grad-CAM {g:.2f}: its gradients come through the head")
 
 
@@ -104,6 +104,6 @@ def check_braking_vehicles(answer, shares_by_method: dict) -> bool:
     want = all(more.values())
     detail = ", ".join(f"{m}: {'more' if v else 'not more'}" for m, v in more.items())
     if answer == want:
-        return right(f"{detail} (enrichment = saliency share / pixel share of the vehicles)")
+        return correct(f"{detail} (enrichment = saliency share / pixel share of the vehicles)")
     return not_yet("compare the vehicle column's ratio (saliency / pixels) of braking and lane keeping "
                               "for each method; the answer is True only if both methods say more")

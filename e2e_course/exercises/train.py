@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .answers import not_yet, number, right
+from .answers import correct, not_yet, number
 
 
 def _run_folder(preset=None) -> Path:
@@ -43,7 +43,7 @@ def check_mean_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
         return not_yet(f"cannot read the dataset to check against ({type(exc).__name__}: {exc}); "
                                   "run the notebook's first cells (ensure_data) first")
     if _close(v, want, 1e-3, 1e-6):
-        return right(f"{want:.4f}: every model of the notebook must score below it")
+        return correct(f"{want:.4f}: every model of the notebook must score below it")
     from ..controls import STEERING_MAX, THROTTLE_MAX
     from ..learn.train import TrainConfig, prepare_indices
     train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
@@ -82,7 +82,7 @@ def check_head_parameters(count, kind: str = "efficientnet_lite0", hidden=(128,)
     feats = c * h * w
     want = head_parameters(feats, hidden)
     if n == want:
-        return right(f"{want:,}: {feats:,} features ({c} x {h} x {w}) x {hidden[0]} weights, plus biases "
+        return correct(f"{want:,}: {feats:,} features ({c} x {h} x {w}) x {hidden[0]} weights, plus biases "
                              "and the output layer; the backbone's frozen parameters do not count")
     no_bias = want - sum(hidden) - 2
     if n == no_bias:
@@ -123,7 +123,7 @@ def check_time_to_reach(seconds, run_dir=None, target=None, preset=None) -> bool
     if math.isnan(want):
         return not_yet(f"this run never reached {target:.4f}; pick a looser target")
     if _close(s, want, 0.01, 0.05):
-        return right(f"{want:.1f} s, of which {t.get('feature_seconds', 0.0):.1f} s the one-time feature pass")
+        return correct(f"{want:.1f} s, of which {t.get('feature_seconds', 0.0):.1f} s the one-time feature pass")
     without = want - t.get("feature_seconds", 0.0)
     if _close(s, without, 0.01, 0.05) and t.get("feature_seconds", 0.0) > 0:
         return not_yet("add the one-time feature pass (feature_seconds): the head cannot train before it")
@@ -174,4 +174,4 @@ def check_dropout_run(run_dir=None, dropout: float = 0.3, reference=None, preset
         words += f" against {ref:.4f} without dropout ({'lower' if best < ref else 'not lower'})"
     words += (f"; training loss minus validation loss {gap[-1]:+.4f} at the last epoch: dropout is on while "
               "training, so it raises the training loss first")
-    return right(words)
+    return correct(words)
