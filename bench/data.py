@@ -19,7 +19,7 @@ import torch
 
 from e2e_course.data.augment import Augmenter
 from e2e_course.data.balance import balance_dataset
-from e2e_course.data.loader import make_loader
+from e2e_course.data.loader import LoaderSettings, make_loader
 from e2e_course.data.dataset import open_dataset
 from e2e_course.data.preprocess import config_for_dataset, preprocess
 
@@ -62,8 +62,8 @@ def synthetic_dataset(root: Path, frames: int):
 
 def pipeline_rate(ds, batches: int, batch_size: int, workers: int) -> float:
     idx, _ = balance_dataset(ds, seed=0)
-    loader = make_loader(ds, idx, augment=Augmenter(), batch_size=batch_size, num_workers=workers,
-                         persistent_workers=workers > 0)
+    loader = make_loader(ds, idx, augment=Augmenter(), batch_size=batch_size,
+                         settings=LoaderSettings(num_workers=workers, persistent_workers=workers > 0))
     it = iter(loader)
     next(it)                                        # worker start-up is not throughput
     n, t0 = 0, time.perf_counter()

@@ -118,7 +118,7 @@ def measure(args, backend, drivers, threads, torch_threads):
         for key in (list(drivers) if r % 2 == 0 else list(drivers)[::-1]):
             torch.set_num_threads(key[1])
             fwd[key] += forward_ms(drivers[key], obs.frame, reps[key[0]])
-            torch.set_num_threads(torch_threads)
+            drivers[key].use_threads()
             act[key] += act_ms(drivers[key], obs, reps[key[0]])
         print(f"  round {r + 1}: " + ", ".join(f"{k}/{n} {fps[(k, n)][-1]:.1f} FPS" for k, n in loops), flush=True)
     return {k: statistics.median(v) for k, v in fps.items()}, fwd, act

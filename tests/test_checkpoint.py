@@ -9,6 +9,7 @@ from e2e_course.learn.checkpoint import (
     load_model,
     make_meta,
     save_checkpoint,
+    seal,
 )
 from e2e_course.learn.models import build_model
 from e2e_course.data.preprocess import PreprocessConfig
@@ -54,12 +55,12 @@ def test_missing_field_and_wrong_weights(tmp_path, saved):
     model, path = saved
     obj = load_checkpoint(path)
     del obj["meta"]["preprocess"]
-    torch.save(obj, tmp_path / "nopre.pt")
+    torch.save(seal(obj), tmp_path / "nopre.pt")
     with pytest.raises(CheckpointError, match="missing field.*preprocess"):
         load_model(tmp_path / "nopre.pt")
     obj = load_checkpoint(path)
     obj["meta"]["model_config"]["normalize"] = "none"   # weights still hold the BatchNorm
-    torch.save(obj, tmp_path / "mismatch.pt")
+    torch.save(seal(obj), tmp_path / "mismatch.pt")
     with pytest.raises(CheckpointError, match="weights do not fit a pilotnet"):
         load_model(tmp_path / "mismatch.pt")
     torch.save({"state_dict": {}}, tmp_path / "foreign.pt")

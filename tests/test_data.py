@@ -16,6 +16,7 @@ from e2e_course.data.balance import (
 from e2e_course.data.loader import (
     DataError,
     FrameDataset,
+    LoaderSettings,
     make_loader,
     split_by_episode,
     split_by_frame,
@@ -101,7 +102,7 @@ def test_loader_batches_and_pickles(ds):
 
 
 def test_spawn_worker_loader(ds):
-    loader = make_loader(ds, np.arange(8), batch_size=4, num_workers=1, shuffle=False)
+    loader = make_loader(ds, np.arange(8), batch_size=4, shuffle=False, settings=LoaderSettings(num_workers=1))
     assert loader.multiprocessing_context.get_start_method() == "spawn"
     ys = torch.cat([y for _, y in loader])
     assert torch.allclose(ys, torch.from_numpy(ds.controls[:8] / np.array([100, 60], np.float32)))

@@ -7,7 +7,10 @@ from torch import nn
 from e2e_course.data.augment import flip
 from e2e_course.data.dataset import open_dataset
 from e2e_course.learn.features import (
+    Backbone,
+    CacheSettings,
     FeatureCacheError,
+    Variant,
     apply_variant,
     cached_features,
     compute_features,
@@ -26,6 +29,13 @@ def stand_in():
     return nn.Sequential(nn.AdaptiveAvgPool2d((2, 6)), nn.Conv2d(3, 512, 1)).eval()
 
 
+def features(ds, cfg, weights, cache_dir, variants=("original", "flip"), augment_indices=None, progress=False,
+             log=None):
+    """cached_features of the stand-in backbone with ``weights`` as its identity."""
+    return cached_features(ds, Backbone(stand_in(), weights), cfg, variants=variants, augment_indices=augment_indices,
+                           settings=CacheSettings(cache_dir, progress=progress, log=log))
+
+
 @pytest.fixture
 def ds(tmp_path):
     return record(tmp_path / "ds", episodes=2)
@@ -33,9 +43,9 @@ def ds(tmp_path):
 
 def test_hit_after_miss_and_values(ds, tmp_path):
     cfg, logs = config_for_dataset(ds), []
-    a = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
+    a = features(ds, cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
     assert a.hits == {"original": False, "flip": False} and a.seconds > 0
-    b = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
+    b = features(ds, cfg, "w1", cache_dir=tmp_path / "c", progress=False, log=logs.append)
     assert b.all_hit and b.seconds == 0
     assert "original: miss (computed)" in logs[0] and logs[1] == "feature cache original: hit, flip: hit"
     assert b.arrays["original"].shape == (len(ds), 512, 2, 6) and b.arrays["original"].dtype == np.float16
@@ -44,7 +54,8 @@ def test_hit_after_miss_and_values(ds, tmp_path):
     frames = ds.frames_at([0, 1])
     flipped = np.stack([flip(f, np.zeros(2, np.float32), axis=0)[0] for f in frames])
     np.testing.assert_array_equal(apply_variant(frames, "flip", 0), flipped)
-    direct = compute_features(lambda i: flipped[i], [0, 1], stand_in(), cfg, "original", 0, progress=False)
+    direct = compute_features(lambda i: flipped[i], [0, 1], stand_in(), cfg, Variant("original", axis=0),
+                              CacheSettings(progress=False))
     np.testing.assert_array_equal(b.arrays["flip"][:2], direct)
     assert not np.array_equal(b.arrays["flip"][:2], b.arrays["original"][:2])
 
@@ -52,32 +63,32 @@ def test_hit_after_miss_and_values(ds, tmp_path):
 def test_invalidation(ds, tmp_path):
     c, cfg = tmp_path / "c", config_for_dataset(ds)
     kw = dict(variants=("original",), cache_dir=c, progress=False, log=None)
-    base = cached_features(ds, stand_in(), cfg, "w1", **kw)
-    assert not cached_features(ds, stand_in(), config_for_dataset(ds, colour="rgb_imagenet"), "w1", **kw).all_hit
-    assert not cached_features(ds, stand_in(), cfg, "w2", **kw).all_hit
-    assert cached_features(ds, stand_in(), cfg, "w1", **kw).all_hit
+    base = features(ds, cfg, "w1", **kw)
+    assert not features(ds, config_for_dataset(ds, colour="rgb_imagenet"), "w1", **kw).all_hit
+    assert not features(ds, cfg, "w2", **kw).all_hit
+    assert features(ds, cfg, "w1", **kw).all_hit
     grown = record(ds.root, episodes=1)      # the dataset changes: more frames, new manifest
-    again = cached_features(grown, stand_in(), cfg, "w1", **kw)
+    again = features(grown, cfg, "w1", **kw)
     assert not again.all_hit and len(again.arrays["original"]) == len(grown) > len(ds)
     # a damaged cache file is recomputed, not trusted
     base.paths["original"].write_bytes(b"broken")
     logs = []
-    fixed = cached_features(ds, stand_in(), cfg, "w1", variants=("original",), cache_dir=c, progress=False,
+    fixed = features(ds, cfg, "w1", variants=("original",), cache_dir=c, progress=False,
                             log=logs.append)
     assert not fixed.all_hit and "unreadable" in logs[0]
 
 
 def test_augmented_variants_for_training_frames_only(ds, tmp_path):
     cfg, train = config_for_dataset(ds), np.array([1, 3, 3, 5])
-    fs = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
+    fs = features(ds, cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
     assert fs.arrays["original"].shape[0] == len(ds) and fs.arrays["flip"].shape[0] == 3
-    full = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path / "full", progress=False, log=None)
+    full = features(ds, cfg, "w1", cache_dir=tmp_path / "full", progress=False, log=None)
     np.testing.assert_array_equal(fs.get("flip", [3, 5, 1]), full.get("flip", [3, 5, 1]))
     with pytest.raises(FeatureCacheError, match="computed for 3 frames only"):
         fs.rows("flip", [0])
     # the same subset again is a hit; another subset is a miss for the augmented variant only
-    again = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
-    other = cached_features(ds, stand_in(), cfg, "w1", cache_dir=tmp_path, augment_indices=[2], progress=False, log=None)
+    again = features(ds, cfg, "w1", cache_dir=tmp_path, augment_indices=train, progress=False, log=None)
+    other = features(ds, cfg, "w1", cache_dir=tmp_path, augment_indices=[2], progress=False, log=None)
     assert again.all_hit and other.hits == {"original": True, "flip": False}
 
 
@@ -86,7 +97,7 @@ def test_variant_labels_and_errors(ds, tmp_path):
     np.testing.assert_array_equal(variant_labels(y, "flip_dark"), y * [[-1, 1]])
     np.testing.assert_array_equal(variant_labels(y, "dark"), y)
     with pytest.raises(FeatureCacheError, match="unknown feature variant 'mirror'"):
-        cached_features(ds, stand_in(), config_for_dataset(ds), "w", variants=("mirror",), cache_dir=tmp_path,
+        features(ds, config_for_dataset(ds), "w", variants=("mirror",), cache_dir=tmp_path,
                         log=None)
 
 
@@ -94,13 +105,12 @@ def test_a_dataset_of_two_folders_caches_each_folder_on_its_own(tmp_path):
     from e2e_course.data.dataset import open_dataset
     a, b = record(tmp_path / "a", 2), record(tmp_path / "b", 2)
     cfg, c = config_for_dataset(a), tmp_path / "c"
-    alone = cached_features(a, stand_in(), cfg, "w", cache_dir=c, progress=False, log=None)
+    alone = features(a, cfg, "w", cache_dir=c, progress=False, log=None)
     both = open_dataset([a.root, b.root])
     train = np.array([1, 3, 11, 14])                    # two frames of each folder (a has 10 frames)
-    fs = cached_features(both, stand_in(), cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
+    fs = features(both, cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
     assert fs.arrays["original"].shape[0] == len(both)
     np.testing.assert_array_equal(fs.arrays["original"][:len(a)], alone.arrays["original"])
-    np.testing.assert_array_equal(fs.get("flip", [11, 14]), cached_features(
-        b, stand_in(), cfg, "w", cache_dir=c, augment_indices=[1, 4], progress=False, log=None).arrays["flip"])
-    again = cached_features(both, stand_in(), cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
+    np.testing.assert_array_equal(fs.get("flip", [11, 14]), features(b, cfg, "w", cache_dir=c, augment_indices=[1, 4], progress=False, log=None).arrays["flip"])
+    again = features(both, cfg, "w", cache_dir=c, augment_indices=train, progress=False, log=None)
     assert again.all_hit

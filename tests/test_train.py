@@ -128,5 +128,5 @@ def test_cli_train(data, tmp_path, capsys):
     assert "best checkpoint" in capsys.readouterr().out
     assert cli.main(args) == 2
     assert "already holds a run" in capsys.readouterr().err
-    assert cli.main(args[:-3] + ["--resume", "--epochs", "2", "--no-progress"]) == 0
+    assert cli.main(args[:-1] + ["--resume", "--epochs", "2", "--no-progress"]) == 0
     assert load_checkpoint(tmp_path / "cli" / "last.pt")["meta"]["epoch"] == 2

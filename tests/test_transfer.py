@@ -9,7 +9,7 @@ from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.learn.checkpoint import CheckpointError, load_checkpoint, load_model, save_checkpoint
 from e2e_course.data.dataset import open_dataset
 from e2e_course.drive.drivers.model import ModelDriver
-from e2e_course.learn.features import cache_key
+from e2e_course.learn.features import Variant, cache_key
 from e2e_course.learn.models import build_model
 from e2e_course.data.preprocess import default_config
 from e2e_course.learn.train import train
@@ -76,10 +76,11 @@ def test_a_transfer_checkpoint_drives_through_the_model_driver(lite):
 def test_the_cache_key_changes_with_backbone_crop_augmentation_and_weights(data):
     ds = open_dataset(data)
     base = dict(manifest_hash="m", n_frames=len(ds), preprocess=default_config(ds.frame_shape, "heading").to_dict(),
-                weights_identity="w", variant="dark", axis=0)
+                weights_identity="w", variant=Variant("dark", axis=0))
     key = cache_key(**base)
     assert key == cache_key(**base)
     other_crop = default_config((88, 200, 3), "dashcam").to_dict()
-    for change in ({"net": "efficientnet_lite0"}, {"preprocess": other_crop}, {"dark_range": (0.2, 0.5)},
-                   {"weights_identity": "w2"}, {"variant": "flip_dark"}):
+    for change in ({"net": "efficientnet_lite0"}, {"preprocess": other_crop},
+                   {"variant": Variant("dark", axis=0, dark_range=(0.2, 0.5))}, {"variant": Variant("dark", axis=1)},
+                   {"weights_identity": "w2"}, {"variant": Variant("flip_dark", axis=0)}):
         assert cache_key(**{**base, **change}) != key, change

@@ -25,7 +25,9 @@ def add_arguments(p) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA, then mps, then CPU), cpu, cuda, cuda:1, mps")
     p.add_argument("--cache-dir", metavar="DIR", help="feature cache of transfer models (default "
                                                        "$E2E_COURSE_CACHE/features or ~/.cache/e2e_course/features)")
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="data reader processes for training and validation (default: 4 with pinned memory on "
+                        "CUDA, none elsewhere)")
     add_progress(p)
 
 

@@ -15,8 +15,13 @@ import cv2
 import numpy as np
 
 from ..controls import STEERING_MAX, THROTTLE_MAX, Controls
+from ..errors import CourseError
 
 HIGHWAY_AXIS, CAMERA_AXIS = 0, 1
+
+
+class AugmentError(CourseError, ValueError):
+    """An augmentation setting out of its range (the message names the setting)."""
 
 
 def lateral_axis(view: str) -> int:
@@ -30,7 +35,7 @@ def _split(controls):
         return controls.steering, controls.throttle, True
     c = np.asarray(controls, dtype=np.float32)
     if c.shape != (2,):
-        raise ValueError(f"controls must be Controls or a (2,) [steering, throttle] array, got shape {c.shape}")
+        raise AugmentError(f"controls must be Controls or a (2,) [steering, throttle] array, got shape {c.shape}")
     return float(c[0]), float(c[1]), False
 
 
@@ -50,7 +55,7 @@ def flip(frame: np.ndarray, controls, axis: int = HIGHWAY_AXIS):
 def darken(frame: np.ndarray, controls, factor: float = 0.6):
     """Scale brightness by ``factor`` (0..1 darkens); labels unchanged."""
     if not 0.0 <= factor <= 4.0:
-        raise ValueError(f"darken factor must lie in [0, 4], got {factor}")
+        raise AugmentError(f"darken factor={factor}: must lie in [0, 4]")
     table = np.clip(np.arange(256) * factor, 0, 255).astype(np.uint8)
     return cv2.LUT(frame, table), controls
 
@@ -99,12 +104,17 @@ class Augmenter:
     def __post_init__(self):
         for name in ("p_flip", "p_darken", "p_shift", "p_shadow"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"Augmenter.{name} must be a probability in [0, 1], got {getattr(self, name)}")
+                raise AugmentError(f"Augmenter.{name}={getattr(self, name)}: must be a probability in [0, 1]")
         lo, hi = self.darken_range
-        if not 0.0 <= lo <= hi:
-            raise ValueError(f"Augmenter.darken_range must be (low, high) with 0 <= low <= high, got {self.darken_range}")
+        if not 0.0 <= lo <= hi <= 4.0:
+            raise AugmentError(f"Augmenter.darken_range={self.darken_range}: must be (low, high) with "
+                               "0 <= low <= high <= 4")
         if self.axis not in (0, 1):
-            raise ValueError(f"Augmenter.axis must be 0 (rows) or 1 (columns), got {self.axis}")
+            raise AugmentError(f"Augmenter.axis={self.axis}: must be 0 (rows) or 1 (columns)")
+        if self.shift_max_px < 0:
+            raise AugmentError(f"Augmenter.shift_max_px={self.shift_max_px}: must be >= 0 pixels")
+        if not 0.0 <= self.shadow_strength <= 1.0:
+            raise AugmentError(f"Augmenter.shadow_strength={self.shadow_strength}: must be in [0, 1]")
 
     @classmethod
     def for_view(cls, view: str, **kw) -> "Augmenter":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -179,22 +180,47 @@ class RankBatches:
         return math.ceil(self.n / self.batch_size)
 
 
+CUDA_WORKERS = 4      # reader processes per GPU when the loader feeds CUDA (at most one per CPU core)
+
+
+@dataclass(frozen=True)
+class LoaderSettings:
+    """How a loader reads and which share of each batch it takes: ``num_workers`` reader processes
+    (0: the main process), ``pin_memory`` (page-locked batches, for fast copies to a GPU),
+    ``persistent_workers`` (kept alive between epochs), and this process's ``rank`` of ``world``
+    in a distributed run (:class:`RankBatches`)."""
+
+    num_workers: int = 0
+    pin_memory: bool = False
+    persistent_workers: bool = False
+    rank: int = 0
+    world: int = 1
+
+    @classmethod
+    def for_device(cls, device, num_workers: int | None = None, rank: int = 0, world: int = 1) -> "LoaderSettings":
+        """The settings training uses on ``device``: on CUDA, pinned memory and (``num_workers=None``)
+        ``CUDA_WORKERS`` reader processes, at most one per core; elsewhere the main process reads
+        unless ``num_workers`` asks for workers."""
+        cuda = torch.device(device).type == "cuda"
+        if num_workers is None:
+            num_workers = min(CUDA_WORKERS, os.cpu_count() or 1) if cuda else 0
+        return cls(num_workers=num_workers, pin_memory=cuda, rank=rank, world=world)
+
+
 def make_loader(data, indices=None, config: PreprocessConfig | None = None, augment=None, batch_size: int = 128,
-                shuffle: bool = True, num_workers: int = 0, seed: int = 0, persistent_workers: bool = False,
-                pin_memory: bool = False, rank: int = 0, world: int = 1) -> DataLoader:
+                shuffle: bool = True, seed: int = 0, settings: LoaderSettings = LoaderSettings()) -> DataLoader:
     """A DataLoader over a :class:`FrameDataset` (built from ``data`` unless it is one).
 
-    Workers use the ``spawn`` start method, which works the same in notebooks, on Linux and
-    on Windows; ``num_workers=0`` (default) reads in the main process, best for small data.
-    ``rank``/``world``: this process's share of each batch in a distributed run (:class:`RankBatches`).
+    Workers (``settings.num_workers``) use the ``spawn`` start method, which works the same in
+    notebooks, on Linux and on Windows; 0 (default) reads in the main process, best for small data.
     """
     fd = data if isinstance(data, FrameDataset) else FrameDataset(data, indices, config, augment, seed)
-    cores = os.cpu_count() or 1
-    if num_workers < 0 or num_workers > cores * 4:
-        raise DataError(f"num_workers={num_workers}: expected 0 .. {cores * 4} ({cores} CPU cores)")
+    cores, workers = os.cpu_count() or 1, settings.num_workers
+    if workers < 0 or workers > cores * 4:
+        raise DataError(f"num_workers={workers} (--workers): expected 0 .. {cores * 4} ({cores} CPU cores)")
     kw = {}
-    if num_workers > 0:
-        kw = {"multiprocessing_context": "spawn", "persistent_workers": persistent_workers}
-    batches = RankBatches(len(fd), batch_size, shuffle, seed, rank, world)
-    return DataLoader(fd, batch_sampler=batches, num_workers=num_workers, pin_memory=pin_memory, collate_fn=collate,
-                      **kw)
+    if workers > 0:
+        kw = {"multiprocessing_context": "spawn", "persistent_workers": settings.persistent_workers}
+    batches = RankBatches(len(fd), batch_size, shuffle, seed, settings.rank, settings.world)
+    return DataLoader(fd, batch_sampler=batches, num_workers=workers, pin_memory=settings.pin_memory,
+                      collate_fn=collate, **kw)

@@ -203,7 +203,7 @@ class ScreenCapture:
         left, top, width, height = self.region
         shot = self._sct.grab({"left": left, "top": top, "width": width, "height": height})
         bgra = np.frombuffer(shot.raw, np.uint8).reshape(shot.height, shot.width, 4)
-        return cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGB)      # ~10x faster than a strided numpy copy
+        return cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGB)      # much faster than a strided numpy copy
 
     def _grab_dxcam(self) -> np.ndarray:
         left, top, width, height = self.region

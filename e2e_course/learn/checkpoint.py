@@ -7,7 +7,9 @@ holds only its trained head and the identity of its frozen backbone's weights (w
 its sha256): loading rebuilds the backbone from those weights and refuses other ones, so
 ``best.pt`` is a few MB instead of carrying 80 MB of frozen VGG-19 convolutions. Files are
 written atomically and read with ``torch.load(weights_only=True)``: plain tensors, numbers and
-strings, never pickled code.
+strings, never pickled code. Each file carries the sha256 of its content (every tensor's bytes,
+the metadata and the training state), checked on load: a damaged file that torch would still
+read (zeroed or overwritten bytes inside a tensor) is an error, not silently wrong weights.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from .models import MODEL_KINDS, ModelError, build_model, is_transfer, model_kin
 from .weights import WeightsError, restore_backbone
 
 FORMAT = "e2e_course.learn.checkpoint"
-FORMAT_VERSION = 2          # 2: transfer models keep their head only
+FORMAT_VERSION = 3          # 2: transfer models keep their head only; 3: a content hash (sha256)
 LABEL_SCALE = {"steering": 100.0, "throttle": 60.0}   # network output x scale = paper units
 REQUIRED = ("model_kind", "model_config", "preprocess", "label_scale", "dataset_hash",
             "package_version", "epoch", "val_loss")
@@ -35,6 +37,43 @@ _VOLATILE = ("updated", "created", "package_version")
 
 class CheckpointError(CourseError, ValueError):
     """A checkpoint that is corrupt, incomplete or does not fit what it is used for."""
+
+
+class CorruptCheckpoint(CheckpointError):
+    """A checkpoint file whose bytes are damaged: unreadable, or its content hash does not match."""
+
+
+def content_hash(obj: dict) -> str:
+    """sha256 of a checkpoint's content (all but its ``sha256`` field): tensors by dtype, shape and
+    bytes, everything else by type and value, dict keys in sorted order."""
+    h = hashlib.sha256()
+    _feed(h, {k: v for k, v in obj.items() if k != "sha256"})
+    return h.hexdigest()
+
+
+def _feed(h, x) -> None:
+    if isinstance(x, torch.Tensor):
+        t = x.detach().cpu().contiguous().reshape(-1)
+        h.update(f"T{t.dtype}{tuple(x.shape)};".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes())
+    elif isinstance(x, dict):
+        h.update(b"{")
+        for k in sorted(x, key=repr):
+            h.update(f"{k!r}:".encode())
+            _feed(h, x[k])
+        h.update(b"}")
+    elif isinstance(x, (list, tuple)):
+        h.update(b"[")
+        for v in x:
+            _feed(h, v)
+        h.update(b"]")
+    else:
+        h.update(f"{type(x).__name__}={x!r};".encode())
+
+
+def seal(obj: dict) -> dict:
+    """``obj`` with its ``sha256`` field (re)computed: what :func:`save_checkpoint` writes."""
+    return {**obj, "sha256": content_hash(obj)}
 
 
 def dataset_hash(manifest: dict) -> str:
@@ -66,7 +105,8 @@ def save_checkpoint(path: str | os.PathLike, model, meta: dict, train_state: dic
     obj = {"format": FORMAT, "format_version": FORMAT_VERSION, "meta": meta, "state_dict": trained_state(model)}
     if train_state is not None:
         obj["train_state"] = train_state
-    atomic_write_bytes(path, lambda f: torch.save(obj, f))
+    sealed = seal(obj)
+    atomic_write_bytes(path, lambda f: torch.save(sealed, f))
     return path
 
 
@@ -77,17 +117,20 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
         raise CheckpointError(f"{path}: no such checkpoint file")
     with open(path, "rb") as f:
         if f.read(4) != b"PK\x03\x04":
-            raise CheckpointError(f"{path}: not a checkpoint (not a torch.save zip file; corrupt or another format)")
+            raise CorruptCheckpoint(f"{path}: not a checkpoint (not a torch.save zip file; corrupt or another format)")
     try:
         obj = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # torch raises many types for a damaged zip/pickle
         first = (str(exc).split(". ")[0].splitlines() or [""])[0]
-        raise CheckpointError(f"{path}: corrupt or truncated checkpoint ({type(exc).__name__}: {first})") from None
+        raise CorruptCheckpoint(f"{path}: corrupt or truncated checkpoint ({type(exc).__name__}: {first})") from None
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not an e2e_course checkpoint (no format={FORMAT!r} field)")
     if obj.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: checkpoint format_version {obj.get('format_version')!r}, "
                               f"this package reads {FORMAT_VERSION}")
+    if obj.get("sha256") != content_hash(obj):
+        raise CorruptCheckpoint(f"{path}: corrupt checkpoint (its content does not match the sha256 it was saved "
+                                "with: damaged bytes)")
     meta = obj.get("meta")
     if not isinstance(meta, dict):
         raise CheckpointError(f"{path}: missing field 'meta'")

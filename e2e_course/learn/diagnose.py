@@ -15,6 +15,7 @@ from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.dataset import open_dataset
 from ..data.preprocess import PreprocessConfig, preprocess_batch
 from .checkpoint import load_model
+from .features import Backbone, CacheSettings, cached_features
 from .models import is_transfer
 
 STRAIGHT_STEER = 3.0        # paper units: the expert's wheel within +-3 of 100 counts as straight
@@ -28,9 +29,8 @@ def predict_frames(model, meta: dict, ds, indices, batch_size: int = 128, cache_
     indices = np.asarray(indices, np.int64)
     device = next(model.parameters()).device
     if is_transfer(model):
-        from .features import cached_features
-        fs = cached_features(ds, model.features, config, meta["weights"], ("original",), cache_dir,
-                             progress=False, log=None, net=meta["model_kind"])
+        fs = cached_features(ds, Backbone(model.features, meta["weights"], net=meta["model_kind"]), config,
+                             variants=("original",), settings=CacheSettings(cache_dir, progress=False, log=None))
         forward = lambda k: model.head(torch.from_numpy(fs.get("original", k).astype(np.float32)).to(device))  # noqa: E731
     else:
         forward = lambda k: model(preprocess_batch(ds.frames_at(k), config).to(device))  # noqa: E731

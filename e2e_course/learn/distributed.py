@@ -4,8 +4,9 @@
 command; torchrun sets ``RANK``, ``WORLD_SIZE`` and ``LOCAL_RANK`` and each copy joins the group
 (gloo on CPUs, NCCL on GPUs). The model is wrapped in DistributedDataParallel, every process
 draws the same global batches and takes its share of each (:class:`~e2e_course.data.loader.RankBatches`),
-so the gradients averaged over processes are those of the whole batch; the validation loss is
-summed over processes. Only rank 0 writes (checkpoints, history, the feature cache); the others
+so the gradients averaged over processes are those of the whole batch; the losses are summed
+over processes on the device the group's backend reduces (:func:`reduction_device`: NCCL reduces
+only CUDA tensors). Only rank 0 writes (checkpoints, history, the feature cache); the others
 wait for it.
 """
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 import torch.distributed as dist
 
 JOIN_TIMEOUT = timedelta(minutes=3)      # a process that never joins: an error, not a hang
+BACKEND_FOR = {"cuda": "nccl"}           # any other device: gloo
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,7 @@ def start(ctx: Context, device: torch.device) -> torch.device:
         device = torch.device("cuda", ctx.local_rank)
         torch.cuda.set_device(device)
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo", timeout=JOIN_TIMEOUT)
+        dist.init_process_group(BACKEND_FOR.get(device.type, "gloo"), timeout=JOIN_TIMEOUT)
     return device
 
 
@@ -61,6 +63,16 @@ def stop(ctx: Context) -> None:
 def barrier(ctx: Context) -> None:
     if ctx.distributed:
         dist.barrier()
+
+
+def reduction_device(ctx: Context, device) -> torch.device:
+    """Where metric tensors are all-reduced: NCCL reduces CUDA tensors only (on the process's GPU),
+    gloo reduces CPU tensors. The group's own backend decides once it is joined; before (or in one
+    process) the backend :func:`start` would pick for ``device``."""
+    device = torch.device(device)
+    joined = ctx.distributed and dist.is_available() and dist.is_initialized()
+    backend = dist.get_backend() if joined else BACKEND_FOR.get(device.type, "gloo")
+    return device if backend == "nccl" else torch.device("cpu")
 
 
 def sum_all(values, ctx: Context, device) -> list[float]:

@@ -18,7 +18,7 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,12 +80,48 @@ def variant_labels(labels: np.ndarray, variant: str) -> np.ndarray:
     return labels
 
 
-def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str, variant: str,
-              axis: int, indices=None, net: str = "vgg19", dark_range=DARK_RANGE) -> str:
+@dataclass(frozen=True)
+class Backbone:
+    """The frozen conv stack whose features are cached: the module, its weights' identity (file and
+    sha256) and the backbone's name (``net``: ``vgg19``, ``efficientnet_lite0``)."""
+
+    features: torch.nn.Module
+    weights_identity: str
+    net: str = "vgg19"
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One augmentation variant: its ``name`` (one of ``VARIANTS``), the image ``axis`` across the
+    car (for the flips) and the darkening range its per-frame factors come from."""
+
+    name: str
+    axis: int
+    dark_range: tuple = DARK_RANGE
+
+    def __post_init__(self):
+        if self.name not in VARIANTS:
+            raise FeatureCacheError(f"unknown feature variant {self.name!r}; expected one of {VARIANTS}")
+
+
+@dataclass(frozen=True)
+class CacheSettings:
+    """Where the cache lives and how a miss is computed: the folder (None: :func:`default_cache_dir`),
+    the batch size and device of the backbone pass, the progress bar and the log."""
+
+    cache_dir: str | os.PathLike | None = None
+    batch_size: int = 32
+    device: object = "cpu"
+    progress: bool = True
+    log: object = print
+
+
+def cache_key(manifest_hash: str, n_frames: int, preprocess: dict, weights_identity: str, variant: Variant,
+              indices=None, net: str = "vgg19") -> str:
     material = {"format": FORMAT_VERSION, "dataset": manifest_hash, "frames": int(n_frames),
-                "preprocess": preprocess, "weights": weights_identity, "variant": variant,
-                "axis": int(axis), "dtype": np.dtype(STORE_DTYPE).name, "net": net,
-                "dark_range": list(dark_range) if "dark" in variant else None,
+                "preprocess": preprocess, "weights": weights_identity, "variant": variant.name,
+                "axis": int(variant.axis), "dtype": np.dtype(STORE_DTYPE).name, "net": net,
+                "dark_range": list(variant.dark_range) if "dark" in variant.name else None,
                 "indices": None if indices is None else hashlib.sha256(np.asarray(indices, "<i8").tobytes()).hexdigest()}
     return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()[:20]
 
@@ -127,23 +163,25 @@ class FeatureSet:
 
 
 @torch.inference_mode()
-def compute_features(frames_fn, indices, features, config, variant: str, axis: int, batch_size: int = 32,
-                     device="cpu", progress: bool = True, factors=None, name: str = "backbone") -> np.ndarray:
-    """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``
-    (mixed precision on CUDA: the features are stored as float16 anyway)."""
+def compute_features(frames_fn, indices, features, config, variant: Variant, settings: CacheSettings = CacheSettings(),
+                     name: str = "backbone") -> np.ndarray:
+    """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``, each frame
+    as ``variant`` sees it (a dark variant's factor fixed by the frame's index; mixed precision on
+    CUDA: the features are stored as float16 anyway)."""
     from tqdm.auto import tqdm
 
     indices = np.asarray(indices, np.int64)
-    device = torch.device(device)
+    device, batch_size = torch.device(settings.device), settings.batch_size
+    factors = dark_factors(indices, variant.dark_range) if "dark" in variant.name else None
     out = np.empty((len(indices), *feature_shape(features, config.output_shape)), STORE_DTYPE)
     features = features.to(device).eval()
-    if device.type == "cpu":   # ~30% faster convs on CPU, same numbers
+    if device.type == "cpu":   # faster convs on CPU, same numbers (bench/train.py)
         features = features.to(memory_format=torch.channels_last)
-    for start in tqdm(range(0, len(indices), batch_size), desc=f"{name} features ({variant})",
-                      disable=not progress, unit="batch", leave=False):
+    for start in tqdm(range(0, len(indices), batch_size), desc=f"{name} features ({variant.name})",
+                      disable=not settings.progress, unit="batch", leave=False):
         rows = slice(start, start + batch_size)
         part = None if factors is None else factors[rows]
-        x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant, axis, part), config)
+        x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant.name, variant.axis, part), config)
         x = x.to(device, non_blocking=True)
         if device.type == "cpu":
             x = x.contiguous(memory_format=torch.channels_last)
@@ -152,40 +190,41 @@ def compute_features(frames_fn, indices, features, config, variant: str, axis: i
     return out
 
 
-def cached_features(ds, features, config, weights_identity: str, variants=("original", "flip"),
-                    cache_dir: str | os.PathLike | None = None, augment_indices=None, batch_size: int = 32,
-                    device="cpu", progress: bool = True, log=print, net: str = "vgg19",
-                    dark_range=DARK_RANGE) -> FeatureSet:
-    """Features of dataset ``ds`` for each variant: read from the cache, or computed with
-    ``features`` (the frozen conv stack of backbone ``net``) and saved (atomic, no pickle).
+def cached_features(ds, backbone: Backbone, config, variants=("original", "flip"), augment_indices=None,
+                    dark_range=DARK_RANGE, settings: CacheSettings = CacheSettings()) -> FeatureSet:
+    """Features of dataset ``ds`` for each variant: read from the cache, or computed with the frozen
+    ``backbone`` and saved (atomic, no pickle).
 
     ``original`` always covers every frame (training and validation read it); the augmented
     variants cover ``augment_indices`` (the training frames; default every frame), so
     validation frames are never pushed through the convs for augmentations nobody reads.
     """
-    cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    cache_dir = Path(settings.cache_dir) if settings.cache_dir is not None else default_cache_dir()
     try:
         cache_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise FeatureCacheError(f"{cache_dir}: feature cache folder cannot be created ({exc.strerror or exc})") from None
+    settings = replace(settings, cache_dir=cache_dir)
     subset = None if augment_indices is None else np.unique(np.asarray(augment_indices, np.int64))
     if subset is not None and len(subset) and (subset[0] < 0 or subset[-1] >= len(ds)):
         raise FeatureCacheError(f"augment_indices must lie in 0..{len(ds) - 1}")
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise FeatureCacheError(f"unknown feature variant {unknown[0]!r}; expected one of {VARIANTS}")
-    fs = FeatureSet({}, {}, {}, {}, 0.0, {"dataset_hash": dataset_hash(ds.manifest), "weights": weights_identity})
+    fs = FeatureSet({}, {}, {}, {}, 0.0, {"dataset_hash": dataset_hash(ds.manifest),
+                                          "weights": backbone.weights_identity})
     for variant in variants:
         idx = None if variant == "original" else subset
         t0 = time.perf_counter()
-        found = [_variant(part, features, config, weights_identity, variant, local, cache_dir, batch_size, device,
-                          progress, log, net, dark_range) for part, local in _parts(ds, idx)]
+        found = [_variant(part, backbone, config, Variant(variant, lateral_axis(dataset_view(part.manifest)),
+                                                          dark_range), local, settings)
+                 for part, local in _parts(ds, idx)]
         hit = all(f[2] for f in found)
         fs.seconds += 0.0 if hit else time.perf_counter() - t0
         arr = found[0][0] if len(found) == 1 else np.concatenate([f[0] for f in found])
         fs.arrays[variant], fs.index[variant], fs.paths[variant], fs.hits[variant] = arr, idx, found[0][1], hit
-    if log:
-        log(fs.report())
+    if settings.log:
+        settings.log(fs.report())
     return fs
 
 
@@ -203,26 +242,22 @@ def _parts(ds, idx):
     return out
 
 
-def _variant(ds, features, config, weights_identity, variant, idx, cache_dir: Path, batch_size, device, progress,
-             log, net, dark_range):
-    """(array, path, hit) of one variant: read from the cache or computed and written."""
-    axis = lateral_axis(dataset_view(ds.manifest))
-    mhash, pre = dataset_hash(ds.manifest), config.to_dict()
+def _variant(ds, backbone: Backbone, config, variant: Variant, idx, settings: CacheSettings):
+    """(array, path, hit) of one variant of one folder: read from the cache or computed and written."""
+    mhash, pre, net = dataset_hash(ds.manifest), config.to_dict(), backbone.net
     frames = np.arange(len(ds)) if idx is None else idx
-    key = cache_key(mhash, len(ds), pre, weights_identity, variant, axis, idx, net, dark_range)
-    path = cache_dir / f"{net}-{variant}-{key}.npy"
-    arr = _read(path, (len(frames), *feature_shape(features, config.output_shape)), log)
+    key = cache_key(mhash, len(ds), pre, backbone.weights_identity, variant, idx, net)
+    path = Path(settings.cache_dir) / f"{net}-{variant.name}-{key}.npy"
+    arr = _read(path, (len(frames), *feature_shape(backbone.features, config.output_shape)), settings.log)
     if arr is not None:
         return arr, path, True
-    factors = dark_factors(frames, dark_range) if "dark" in variant else None
     t0 = time.perf_counter()
-    data = compute_features(ds.frames_at, frames, features, config, variant, axis, batch_size, device, progress,
-                            factors, net)
+    data = compute_features(ds.frames_at, frames, backbone.features, config, variant, settings, net)
     atomic_save_npy(path, data)
     atomic_write_json(path.with_suffix(".json"), {
-        "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant, "net": net,
-        "rows": len(frames), "subset": idx is not None, "preprocess": pre, "weights": weights_identity,
-        "dark_range": list(dark_range), "shape": list(data.shape), "dtype": np.dtype(STORE_DTYPE).name,
+        "dataset_root": str(ds.root), "dataset_hash": mhash, "frames": len(ds), "variant": variant.name, "net": net,
+        "rows": len(frames), "subset": idx is not None, "preprocess": pre, "weights": backbone.weights_identity,
+        "dark_range": list(variant.dark_range), "shape": list(data.shape), "dtype": np.dtype(STORE_DTYPE).name,
         "seconds": time.perf_counter() - t0})
     return np.load(path, mmap_mode="r", allow_pickle=False), path, False
 

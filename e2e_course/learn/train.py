@@ -7,12 +7,13 @@ The steps, each a function a lesson can show:
 2. :func:`prepare_indices`: the episode-level split, then balancing of the training side;
 3. :func:`build_model_for`: the network (and, for transfer models, the frozen backbone's weights);
 4. :func:`frame_inputs` / :func:`feature_inputs`: batches of pre-processed frames, or of cached
-   frozen-backbone features (transfer models train only their head);
+   frozen-backbone features (transfer models train only their head), from the :class:`Frames`
+   of the run, in the :class:`Session` (device, processes, cache, log) it runs in;
 5. :func:`fit_epoch`: one pass of loss, backward and optimiser step;
 6. :func:`evaluate_loss`: validation MSE and RMSE in the paper's units;
-7. :func:`save_epoch`: ``best.pt`` (lowest validation loss), ``last.pt`` (model + optimiser + state,
-   for ``resume=True``), ``history.json`` and ``history.csv``;
-8. :func:`train`: the loop over epochs with early stopping, resumable.
+7. :func:`save_epoch`: ``best.pt`` (lowest validation loss) and ``last.pt`` (model + optimiser +
+   state, for ``resume=True``), ``history.json`` and ``history.csv``;
+8. :func:`train`: the loop over epochs with early stopping, resumable with the same settings.
 """
 from __future__ import annotations
 
@@ -33,13 +34,15 @@ from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.augment import Augmenter
 from ..data.balance import BalanceConfig, balance
 from ..data.dataset import DrivingDataset, dataset_view, open_dataset
-from ..data.loader import FrameDataset, make_loader, split_by_episode
-from ..data.preprocess import config_for_dataset
+from ..data.dataset import read_manifest
+from ..data.loader import FrameDataset, LoaderSettings, make_loader, split_by_episode
+from ..data.preprocess import PreprocessConfig, config_for_dataset
 from ..errors import CourseError
 from ..files import atomic_write_bytes, atomic_write_json, shown
 from ..presets import get_preset
 from .checkpoint import (
     CheckpointError,
+    CorruptCheckpoint,
     check_compatible,
     dataset_hash,
     load_checkpoint,
@@ -48,12 +51,14 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .device import pick_device
-from .distributed import Context, all_finite, barrier, context, start, stop, sum_all, wrap
-from .features import cached_features
+from .distributed import Context, all_finite, barrier, context, reduction_device, start, stop, sum_all, wrap
+from .features import Backbone, CacheSettings, cached_features
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
 
 # The colour pipeline per model (notebook 03 explains the choice for the transfer models).
 DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet", "efficientnet_lite0": "rgb"}
+# Settings a resumed run may change; any other TrainConfig field must be what the run started with.
+RESUMABLE_CHANGES = ("epochs", "patience", "device", "num_workers", "weights")
 HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_rmse_steering", "val_rmse_throttle",
                   "train_seconds", "val_seconds", "images_per_s", "wall_seconds")
 
@@ -89,7 +94,7 @@ class TrainConfig:
     variants: tuple = ("original", "flip", "dark", "flip_dark")   # the Augmenter's flip and darken
     weights: str | None = None            # a backbone weights file (default: torchvision's cache / the package)
     allow_random_init: bool = False
-    num_workers: int = 0
+    num_workers: int | None = None        # None: reader processes and pinned memory on CUDA, none elsewhere
     device: str | None = None             # None or "auto": CUDA, then Apple's mps, then CPU
     preset: str = "laptop"
 
@@ -187,21 +192,45 @@ class Inputs:
     cache_report: str | None = None
 
 
-def frame_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, ctx=Context()) -> Inputs:
+@dataclass(frozen=True)
+class Frames:
+    """The frames a run learns from: the dataset, its training and validation indices, the
+    pre-processing the model gets and the augmentation of the training frames."""
+
+    ds: object
+    train_idx: np.ndarray
+    val_idx: np.ndarray
+    pre: PreprocessConfig
+    augmenter: Augmenter
+
+
+@dataclass(frozen=True)
+class Session:
+    """Where this process trains: its device, its place in a distributed run, the feature cache
+    folder (None: the default), the progress bar and the log (None: silent)."""
+
+    device: torch.device = torch.device("cpu")
+    ctx: Context = Context()
+    cache_dir: object = None
+    progress: bool = False
+    log: object = None
+
+
+def frame_inputs(model, frames: Frames, config: TrainConfig, session: Session = Session()) -> Inputs:
     """Batches of pre-processed (and, for training, augmented) frames: the whole network trains."""
-    workers = config.num_workers if config.num_workers is not None else (4 if device.type == "cuda" else 0)
-    share = dict(rank=ctx.rank, world=ctx.world, pin_memory=device.type == "cuda")
+    device, ctx = session.device, session.ctx
+    reading = LoaderSettings.for_device(device, config.num_workers, rank=ctx.rank, world=ctx.world)
 
     def epoch(e):
-        fd = FrameDataset(ds, train_idx, pre, augmenter, seed=config.seed * 1000 + e)
+        fd = FrameDataset(frames.ds, frames.train_idx, frames.pre, frames.augmenter, seed=config.seed * 1000 + e)
         for x, y in make_loader(fd, batch_size=config.batch_size, shuffle=True, seed=config.seed * 1000 + e,
-                                num_workers=workers, **share):
+                                settings=reading):
             yield x.to(device, non_blocking=True), y.to(device, non_blocking=True)
 
-    val_loader = make_loader(FrameDataset(ds, val_idx, pre), batch_size=config.batch_size, shuffle=False,
-                             **share)
+    val_loader = make_loader(FrameDataset(frames.ds, frames.val_idx, frames.pre), batch_size=config.batch_size,
+                             shuffle=False, settings=replace(reading, persistent_workers=reading.num_workers > 0))
     return Inputs(model, epoch, lambda: ((x.to(device), y.to(device)) for x, y in val_loader),
-                  math.ceil(len(train_idx) / config.batch_size))
+                  math.ceil(len(frames.train_idx) / config.batch_size))
 
 
 class FeatureBatches:
@@ -248,23 +277,24 @@ def variant_probabilities(variants, aug: Augmenter) -> dict:
     return {v: p[v] for v in variants if p[v] > 0}
 
 
-def feature_inputs(model, ds, train_idx, val_idx, pre, augmenter, config: TrainConfig, device, weights_info,
-                   cache_dir, progress, log, ctx=Context()) -> Inputs:
+def feature_inputs(model, frames: Frames, config: TrainConfig, weights_info, session: Session = Session()) -> Inputs:
     """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
-    if augmenter.p_shift > 0 or augmenter.p_shadow > 0:
+    aug, ctx, device = frames.augmenter, session.ctx, session.device
+    if aug.p_shift > 0 or aug.p_shadow > 0:
         raise TrainError("cached features cover flip and darkening only; set feature_cache=False to train a "
                          "transfer model with shift or shadow augmentation")
     if not ctx.main:
         barrier(ctx)                   # rank 0 computes and writes the cache; the others then read it
-    fs = cached_features(ds, model.features, pre, weights_info.identity, config.variants, cache_dir,
-                         augment_indices=train_idx, device=device, progress=progress, log=log, net=config.model,
-                         dark_range=augmenter.darken_range)
+    fs = cached_features(frames.ds, Backbone(model.features, weights_info.identity, net=config.model), frames.pre,
+                         variants=config.variants, augment_indices=frames.train_idx, dark_range=aug.darken_range,
+                         settings=CacheSettings(session.cache_dir, device=device, progress=session.progress,
+                                                log=session.log))
     if ctx.main:
         barrier(ctx)
-    labels = (ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
-    train_b = FeatureBatches(fs, labels, train_idx, variant_probabilities(config.variants, augmenter),
+    labels = (frames.ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)).astype(np.float32)
+    train_b = FeatureBatches(fs, labels, frames.train_idx, variant_probabilities(config.variants, aug),
                              config.batch_size, config.seed, device, ctx)
-    val_b = FeatureBatches(fs, labels, val_idx, {"original": 1.0}, config.batch_size, config.seed, device, ctx)
+    val_b = FeatureBatches(fs, labels, frames.val_idx, {"original": 1.0}, config.batch_size, config.seed, device, ctx)
     return Inputs(model.head, train_b.epoch, lambda: val_b.epoch(0, shuffle=False), len(train_b),
                   fs.seconds, fs.report())
 
@@ -286,13 +316,14 @@ def fit_epoch(forward, batches, optimizer, ctx=Context()) -> tuple[float, int]:
 
 
 @torch.no_grad()
-def evaluate_loss(forward, batches, ctx=Context()) -> tuple[float, float, float]:
-    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches (of all processes)."""
+def evaluate_loss(forward, batches, ctx=Context(), device="cpu") -> tuple[float, float, float]:
+    """(MSE normalised, steering RMSE, throttle RMSE in paper units) over all batches (of all processes;
+    ``device``: the training device, where a GPU run's process group sums the errors)."""
     se, n = torch.zeros(2, dtype=torch.float64), 0
     for x, y in batches:
         se += ((forward(x).float() - y) ** 2).sum(0).double().cpu()
         n += len(y)
-    *sums, n = sum_all([*se.tolist(), n], ctx, "cpu")
+    *sums, n = sum_all([*se.tolist(), n], ctx, reduction_device(ctx, device))
     mse = torch.tensor(sums, dtype=torch.float64) / max(n, 1)
     return float(mse.mean()), float(mse[0].sqrt()) * STEERING_MAX, float(mse[1].sqrt()) * THROTTLE_MAX
 
@@ -320,26 +351,55 @@ class TrainState:
             self.bad_epochs += 1
         return improved
 
-    def to_dict(self, optimizer) -> dict:
-        return {"optimizer": optimizer.state_dict(), "history": self.history, "best_val": self.best_val,
-                "best_epoch": self.best_epoch, "bad_epochs": self.bad_epochs, "wall_seconds": self.wall_seconds,
-                "stopped": self.stopped}
+    def to_dict(self, optimizer=None) -> dict:
+        """What a checkpoint keeps to go on from here (``last.pt`` also the optimiser's state)."""
+        out = {"history": self.history, "best_val": self.best_val, "best_epoch": self.best_epoch,
+               "bad_epochs": self.bad_epochs, "wall_seconds": self.wall_seconds, "stopped": self.stopped}
+        return out if optimizer is None else {"optimizer": optimizer.state_dict(), **out}
+
+
+def _settings_differ(saved: dict, now: dict) -> str | None:
+    """The first TrainConfig field (outside ``RESUMABLE_CHANGES``) whose value differs, or None."""
+    plain = lambda d: json.loads(json.dumps(d, sort_keys=True, default=str))     # noqa: E731  tuples -> lists
+    saved, now = plain(saved), plain(now)
+    return next((k for k in sorted(set(saved) | set(now)) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k)),
+                None)
+
+
+def _load_for_resume(last_path: Path) -> dict:
+    """``last.pt`` read for a resume; a damaged one says how to go on from ``best.pt`` instead."""
+    try:
+        return load_checkpoint(last_path)
+    except CorruptCheckpoint as exc:
+        best = last_path.with_name("best.pt")
+        how = (f"to resume from the best epoch instead, copy {best} over it and run again with --resume"
+               if best.is_file() else "no best.pt to resume from: start again in another --out")
+        raise CorruptCheckpoint(f"{exc}; {how}") from None
 
 
 def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=print) -> TrainState:
     """Model and optimiser from ``last.pt`` (checked against this run's settings) and the run's state."""
-    ckpt = load_checkpoint(last_path)
+    ckpt = _load_for_resume(last_path)
     check_compatible(ckpt["meta"], last_path, model_kind=meta_expected["model_kind"],
                      preprocess=meta_expected["preprocess"], dataset_hash=meta_expected["dataset_hash"])
     if ckpt["meta"].get("weights") != meta_expected["weights"]:
         raise CheckpointError(f"{last_path}: trained with weights {ckpt['meta'].get('weights')}, "
                               f"this run has {meta_expected['weights']}")
+    saved_cfg, now_cfg = ckpt["meta"].get("train_config") or {}, meta_expected["train_config"]
+    differs = _settings_differ(saved_cfg, now_cfg)
+    if differs is not None:
+        raise CheckpointError(f"{last_path}: the run started with {differs}={saved_cfg.get(differs)!r}, this one has "
+                              f"{differs}={now_cfg.get(differs)!r}; resume with the run's settings, or train into "
+                              "another --out")
     raw = ckpt.get("train_state")
-    if not isinstance(raw, dict) or "optimizer" not in raw:
-        raise CheckpointError(f"{last_path}: no train_state (optimizer, history) to resume from")
+    if not isinstance(raw, dict) or "history" not in raw:
+        raise CheckpointError(f"{last_path}: no train_state (history, optimizer) to resume from")
     load_trained_state(model, ckpt["state_dict"], last_path)
+    if "optimizer" not in raw and log:      # a best.pt copied over last.pt: Adam starts afresh from there
+        log(f"{shown(last_path)}: no optimizer state (a copy of best.pt?); Adam's moments start afresh")
     try:
-        optimizer.load_state_dict(raw["optimizer"])
+        if "optimizer" in raw:
+            optimizer.load_state_dict(raw["optimizer"])
     except (RuntimeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"{last_path}: cannot resume ({str(exc).splitlines()[0]})") from None
     state = TrainState(list(raw["history"]), float(raw["best_val"]), raw["best_epoch"], int(raw["bad_epochs"]),
@@ -359,10 +419,23 @@ def write_history(run_dir: Path, history: list, info: dict) -> None:
     atomic_write_bytes(run_dir / "history.csv", lambda f: f.write(buf.getvalue().encode()))
 
 
+RUN_FILES = ("best.pt", "last.pt", "history.json", "history.csv")
+
+
+def clear_stale_temps(run_dir: Path) -> list:
+    """Remove the temp files a run killed mid-write left (``.last.pt.*.tmp``, ...); returns them."""
+    stale = [t for name in RUN_FILES for t in run_dir.glob(f".{name}.*.tmp")]
+    for t in stale:
+        t.unlink(missing_ok=True)
+    return stale
+
+
 def save_epoch(run_dir: Path, model, meta: dict, state: TrainState, optimizer, improved: bool, info: dict) -> None:
-    """``best.pt`` when the epoch improved, always ``last.pt`` and the history."""
+    """``best.pt`` when the epoch improved, always ``last.pt`` and the history. ``best.pt`` keeps the
+    run's state but not the optimiser's (it stays small), so a run can go on from its best epoch
+    when ``last.pt`` is damaged."""
     if improved:
-        save_checkpoint(run_dir / "best.pt", model, meta)
+        save_checkpoint(run_dir / "best.pt", model, meta, train_state=state.to_dict())
     save_checkpoint(run_dir / "last.pt", model, meta, train_state=state.to_dict(optimizer))
     write_history(run_dir, state.history, info)
 
@@ -391,10 +464,36 @@ class TrainResult:
         return (row["val_rmse_steering"], row["val_rmse_throttle"]) if row else (math.nan, math.nan)
 
 
+@dataclass
+class RunFiles:
+    """What a run writes and where: its folder, the pre-processing and dataset hash every checkpoint
+    records, the metadata shared by every epoch (``common``), the history's ``info``, and when the
+    session started (for the wall-clock column)."""
+
+    run_dir: Path
+    preprocess: dict
+    dataset_hash: str
+    common: dict
+    info: dict
+    t_start: float
+
+
 def _epoch_row(epoch, loss, count, train_s, val, val_s, wall) -> dict:
     return {"epoch": epoch, "train_loss": loss, "val_loss": val[0], "val_rmse_steering": val[1],
             "val_rmse_throttle": val[2], "train_seconds": train_s, "val_seconds": val_s,
             "images_per_s": count / max(train_s, 1e-9), "wall_seconds": wall}
+
+
+def check_distinct_folders(ds) -> None:
+    """Refuse a dataset folder given twice, or two folders holding the same recording (a copy):
+    its frames would sit on both sides of the split, and the validation loss would lie."""
+    seen: dict = {}
+    for root in getattr(ds, "roots", []):
+        folder, recording = ("folder", Path(root).resolve()), ("recording", dataset_hash(read_manifest(root)))
+        for key, why in ((folder, "is the same folder as"), (recording, "holds the same recording (shards) as")):
+            if key in seen:
+                raise TrainError(f"--data {root} {why} --data {seen[key]}: give each dataset folder once")
+        seen[folder] = seen[recording] = root
 
 
 def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs/pilotnet", preset=None,
@@ -404,12 +503,14 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
     ``preset`` (a name, a :class:`~e2e_course.presets.Preset` or a whole :class:`TrainConfig`)
     gives the sizes; ``overrides`` are :class:`TrainConfig` fields (``epochs=6``, ``seed=1``,
     ``allow_random_init=True``, ``balance=None`` to switch balancing off, ...).
-    ``resume=True`` continues from ``out_dir/last.pt``. Under ``torchrun`` the processes train
-    together (:mod:`e2e_course.learn.distributed`); only rank 0 logs and writes.
+    ``resume=True`` continues from ``out_dir/last.pt`` with the settings the run started with
+    (only ``RESUMABLE_CHANGES`` may differ). Under ``torchrun`` the processes train together
+    (:mod:`e2e_course.learn.distributed`); only rank 0 logs and writes.
     """
     t_start, ctx = time.perf_counter(), context()
     log, progress = (log, progress) if ctx.main else (None, False)
     ds = data if isinstance(data, DrivingDataset) else open_dataset(data)
+    check_distinct_folders(ds)
     cfg = (replace(preset, model=model_kind, **overrides) if isinstance(preset, TrainConfig)
            else TrainConfig.from_preset(preset, model=model_kind, **overrides))
     run_dir = Path(out_dir)
@@ -418,7 +519,7 @@ def train(data, model_kind: str = "pilotnet", out_dir: str | os.PathLike = "runs
                          "or choose another --out")
     device = start(ctx, pick_device(cfg.device))
     try:
-        return _train(ds, cfg, run_dir, device, ctx, resume, cache_dir, progress, log, t_start)
+        return _train(ds, cfg, run_dir, Session(device, ctx, cache_dir, progress, log), resume, t_start)
     finally:
         stop(ctx)
 
@@ -433,41 +534,50 @@ def _meta_common(cfg: TrainConfig, ds, weights_info, aug: Augmenter, cached: boo
                 capture=ds.manifest.get("settings", {}).get("capture"))
 
 
-def _train(ds, cfg: TrainConfig, run_dir: Path, device, ctx, resume, cache_dir, progress, log, t_start) -> TrainResult:
+def _run_info(cfg: TrainConfig, model, frames: Frames, session: Session, inputs: Inputs, extra: dict) -> dict:
+    """The ``info`` block of ``history.json``: what was trained, on what, where."""
+    ds, weights_info = frames.ds, extra["weights_info"]
+    trainable, frozen = count_parameters(model)
+    return {"model_kind": cfg.model, "model_config": model.config, "preprocess": frames.pre.to_dict(),
+            "dataset": [str(r) for r in ds.roots] if len(ds.roots) > 1 else str(ds.root),
+            "dataset_hash": extra["dataset_hash"], "train_config": cfg.to_dict(), "device": str(session.device),
+            "processes": session.ctx.world, "train_frames": int(len(frames.train_idx)),
+            "val_frames": int(len(frames.val_idx)), "trainable_params": trainable, "frozen_params": frozen,
+            "weights": weights_info.to_dict() if weights_info else None, "feature_cache": inputs.cache_report,
+            "feature_seconds": inputs.feature_seconds, "augmenter": asdict(frames.augmenter),
+            "augmentations": extra["augmentations"], "variants": list(cfg.variants) if inputs.cache_report else None}
+
+
+def _train(ds, cfg: TrainConfig, run_dir: Path, session: Session, resume: bool, t_start: float) -> TrainResult:
+    ctx, log = session.ctx, session.log
     pre, mhash = preprocess_for(cfg.model, ds, cfg.colour), dataset_hash(ds.manifest)
     train_idx, val_idx, _ = prepare_indices(ds, cfg)
-    aug = cfg.augment or Augmenter.for_view(dataset_view(ds.manifest))
+    frames = Frames(ds, train_idx, val_idx, pre, cfg.augment or Augmenter.for_view(dataset_view(ds.manifest)))
     model, weights_info = build_model_for(cfg, log)
-    model.to(device)
+    model.to(session.device)
     if ctx.main:
         run_dir.mkdir(parents=True, exist_ok=True)
+        clear_stale_temps(run_dir)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
     cached = is_transfer(cfg.model) and cfg.feature_cache
-    common = _meta_common(cfg, ds, weights_info, aug, cached)
+    common = _meta_common(cfg, ds, weights_info, frames.augmenter, cached)
     state = TrainState()
     if resume and (run_dir / "last.pt").exists():
         state = resume_state(run_dir / "last.pt", model, opt, {"model_kind": cfg.model, "preprocess": pre.to_dict(),
                                                                 "dataset_hash": mhash, **common}, log)
     elif resume and log:
         log(f"{shown(run_dir)}: nothing to resume (no last.pt); starting a new run")
-    inputs = (feature_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, weights_info, cache_dir,
-                             progress, log, ctx) if cached
-              else frame_inputs(model, ds, train_idx, val_idx, pre, aug, cfg, device, ctx))
-    trainable, frozen = count_parameters(model)
-    info = {"model_kind": cfg.model, "model_config": model.config, "preprocess": pre.to_dict(),
-            "dataset": [str(r) for r in ds.roots] if len(ds.roots) > 1 else str(ds.root), "dataset_hash": mhash,
-            "train_config": cfg.to_dict(), "device": str(device), "processes": ctx.world,
-            "train_frames": int(len(train_idx)), "val_frames": int(len(val_idx)), "trainable_params": trainable,
-            "frozen_params": frozen, "weights": weights_info.to_dict() if weights_info else None,
-            "feature_cache": inputs.cache_report, "feature_seconds": inputs.feature_seconds,
-            "augmenter": asdict(aug), "augmentations": common["augmentations"],
-            "variants": list(cfg.variants) if inputs.cache_report else None}
+    inputs = (feature_inputs(model, frames, cfg, weights_info, session) if cached
+              else frame_inputs(model, frames, cfg, session))
+    info = _run_info(cfg, model, frames, session, inputs, {"weights_info": weights_info, "dataset_hash": mhash,
+                                                          "augmentations": common["augmentations"]})
+    trainable, frozen = info["trainable_params"], info["frozen_params"]
     if log:
         log(f"{cfg.model}: {trainable:,} trainable + {frozen:,} frozen parameters | {len(train_idx)} train / "
-            f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {device}"
+            f"{len(val_idx)} val frames | {cfg.epochs} epochs, batch {cfg.batch_size}, device {session.device}"
             + (f", {ctx.world} processes" if ctx.distributed else ""))
-    stopped = run_epochs(model, inputs, opt, state, cfg, run_dir, pre, mhash, common, info, t_start, progress, log,
-                         ctx)
+    files = RunFiles(run_dir, pre.to_dict(), mhash, common, info, t_start)
+    stopped = run_epochs(model, inputs, opt, state, cfg, files, session)
     best, last = run_dir / "best.pt", run_dir / "last.pt"
     wall = state.history[-1]["wall_seconds"] if state.history else state.wall_seconds + time.perf_counter() - t_start
     return TrainResult(run_dir, cfg.model, best if best.exists() else None, last if last.exists() else None,
@@ -475,10 +585,24 @@ def _train(ds, cfg: TrainConfig, run_dir: Path, device, ctx, resume, cache_dir, 
                        inputs.feature_seconds, info)
 
 
-def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, run_dir: Path, pre, mhash,
-               common: dict, info: dict, t_start: float, progress: bool, log, ctx=Context()) -> str:
-    """The epoch loop with early stopping; returns how it stopped."""
+def _train_one_epoch(trainer, inputs: Inputs, opt, cfg: TrainConfig, epoch: int, session: Session):
+    """(mean loss, frames) of one epoch over every process; raises :class:`NonFiniteLoss`."""
     from tqdm.auto import tqdm
+    ctx = session.ctx
+    bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
+               disable=not session.progress, leave=False, unit="batch")
+    try:
+        loss, count = fit_epoch(trainer, bar, opt, ctx)
+    finally:
+        bar.close()
+    total, count = sum_all([loss * count, count], ctx, reduction_device(ctx, session.device))
+    return total / max(count, 1), int(count)
+
+
+def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, files: RunFiles,
+               session: Session = Session()) -> str:
+    """The epoch loop with early stopping; returns how it stopped."""
+    ctx, log, run_dir = session.ctx, session.log, files.run_dir
     if state.stopped == "early_stopping":
         if log:
             log(f"{shown(run_dir)}: already stopped early at epoch {state.history[-1]['epoch']}; nothing to do")
@@ -489,36 +613,30 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
         torch.manual_seed(cfg.seed * 1000 + epoch)      # dropout: same stream whether resumed or not
         model.train()
         t0 = time.perf_counter()
-        bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
-                   disable=not progress, leave=False, unit="batch")
         try:
-            loss, count = fit_epoch(trainer, bar, opt, ctx)
-            total, count = sum_all([loss * count, count], ctx, "cpu")
-            loss, count = total / max(count, 1), int(count)
+            loss, count = _train_one_epoch(trainer, inputs, opt, cfg, epoch, session)
         except NonFiniteLoss as exc:
             if log:
                 log(f"STOPPED: {exc} in epoch {epoch}. Nothing from this epoch was saved; last good checkpoint: "
                     f"{shown(run_dir / 'last.pt') if (run_dir / 'last.pt').exists() else 'none'}")
             return "non_finite_loss"
-        finally:
-            bar.close()
         train_s = time.perf_counter() - t0
         model.eval()
-        val = evaluate_loss(inputs.forward, inputs.val(), ctx)
+        val = evaluate_loss(inputs.forward, inputs.val(), ctx, session.device)
         if not math.isfinite(val[0]):
             if log:
                 log(f"STOPPED: validation loss is {val[0]} at epoch {epoch}; last good checkpoint kept")
             return "non_finite_loss"
-        wall = state.wall_seconds + time.perf_counter() - t_start
+        wall = state.wall_seconds + time.perf_counter() - files.t_start
         row = _epoch_row(epoch, loss, count, train_s, val, time.perf_counter() - t0 - train_s, wall)
         improved = state.update(row)
         early = state.bad_epochs >= cfg.patience and epoch < cfg.epochs
         state.stopped = "early_stopping" if early else None
-        meta = make_meta(model, pre.to_dict(), mhash, epoch, val[0], val_rmse_steering=val[1],
-                         val_rmse_throttle=val[2], **common)
-        info["stopped"] = "early_stopping" if early else "running"
+        meta = make_meta(model, files.preprocess, files.dataset_hash, epoch, val[0], val_rmse_steering=val[1],
+                         val_rmse_throttle=val[2], **files.common)
+        files.info["stopped"] = "early_stopping" if early else "running"
         if ctx.main:
-            save_epoch(run_dir, model, meta, state, opt, improved, info)
+            save_epoch(run_dir, model, meta, state, opt, improved, files.info)
         if log:
             log(f"epoch {epoch}/{cfg.epochs}: train {loss:.4f}  val {val[0]:.4f}  (RMSE steering "
                 f"{val[1]:.1f}/100, throttle {val[2]:.1f}/60)  {train_s:.1f} s, "
@@ -530,8 +648,8 @@ def run_epochs(model, inputs: Inputs, opt, state: TrainState, cfg: TrainConfig, 
     if state.start_epoch > cfg.epochs and state.history and log:
         log(f"{shown(run_dir)}: already trained to epoch {state.history[-1]['epoch']}; nothing to do")
     if state.history and ctx.main:
-        info["stopped"] = stopped
-        write_history(run_dir, state.history, info)
+        files.info["stopped"] = stopped
+        write_history(run_dir, state.history, files.info)
     return stopped
 
 

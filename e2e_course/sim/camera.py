@@ -158,10 +158,6 @@ class Camera:
         cam = np.stack([(u - self.cx) / f, (v - self.cy) / f, np.ones_like(u)], axis=-1)
         return cam @ self.rotation
 
-    def project_world(self, points_world, pose) -> tuple[np.ndarray, np.ndarray]:
-        """``project`` for world points (N, 2) on the ground or (N, 3), seen from ego ``pose``."""
-        return self.project(world_to_car(points_world, pose))
-
     # -- crop ----------------------------------------------------------------------------
     def crop_rows(self, margin_above_horizon: int = 6, bottom: int | None = None) -> tuple[int, int]:
         """(top, bottom) rows of the pre-processing crop: from ``margin_above_horizon`` rows

@@ -23,12 +23,14 @@ import functools
 import math
 import weakref
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 from highway_env.road.graphics import LaneGraphics
 from highway_env.road.lane import CircularLane, LineType, SineLane, StraightLane
 
+from ..errors import CourseError
 from .camera import Camera, pose_of
 
 CLASSES = ("sky", "grass", "shoulder", "road", "marking", "vehicle", "bonnet")
@@ -66,6 +68,10 @@ NEAR_M = 0.25                   # near clipping plane (camera depth) of the vehi
 HEADLIGHT_GAIN = 0.6            # brightness the ego's headlights add on the road at night
 TAIL_LIGHT_RANGE_M = 45.0       # beyond, a tail light is under a pixel
 
+class LightingError(CourseError, ValueError):
+    """A lighting or renderer setting out of its range (the message names the setting)."""
+
+
 @dataclass(frozen=True)
 class Lighting:
     """Time of day, brightness and shadow bands across the road (notebook 01).
@@ -88,18 +94,19 @@ class Lighting:
 
     def __post_init__(self):
         if self.time_of_day not in TIMES_OF_DAY:
-            raise ValueError(f"time_of_day={self.time_of_day!r}: must be one of {', '.join(TIMES_OF_DAY)}")
+            raise LightingError(f"Lighting.time_of_day={self.time_of_day!r}: must be one of {', '.join(TIMES_OF_DAY)}")
         if self.brightness is not None and not 0.0 < self.brightness <= 2.0:
-            raise ValueError(f"brightness={self.brightness}: must be in (0, 2], or None for the time of day's")
+            raise LightingError(f"Lighting.brightness={self.brightness}: must be in (0, 2], or None for the time "
+                                "of day's")
         for name in ("shadows", "shadow_strength"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name}={getattr(self, name)}: must be in [0, 1]")
+                raise LightingError(f"Lighting.{name}={getattr(self, name)}: must be in [0, 1]")
         if not self.shadow_spacing_m > 0.0:
-            raise ValueError(f"shadow_spacing_m={self.shadow_spacing_m}: must be > 0 m")
+            raise LightingError(f"Lighting.shadow_spacing_m={self.shadow_spacing_m}: must be > 0 m")
         lo, hi = self.shadow_length_m
         if not 0.0 < lo <= hi < self.shadow_spacing_m:
-            raise ValueError(f"shadow_length_m={self.shadow_length_m}: must be (min, max) with "
-                             f"0 < min <= max < shadow_spacing_m={self.shadow_spacing_m}")
+            raise LightingError(f"Lighting.shadow_length_m={self.shadow_length_m}: must be (min, max) with "
+                                f"0 < min <= max < shadow_spacing_m={self.shadow_spacing_m}")
 
     @property
     def scene_brightness(self) -> float:
@@ -334,6 +341,23 @@ def build_groups(lanes: list, station_offset: float = 0.0, edge=None) -> list[_L
 DEFAULT_CAMERA, DEFAULT_LIGHTING = Camera(), Lighting()
 
 
+class _Footprints(NamedTuple):
+    """Where one lane group's pixels fall on it and how big they are: lateral (in lanes from the
+    outer shoulder edge) and along (t in periods, plus the whole periods ``t_whole``), the half
+    footprints across (``half_q``) and along (``half_t``), their reciprocal widths, and the
+    footprints' edges across (``plus``, ``minus``)."""
+
+    lateral: np.ndarray
+    t: np.ndarray
+    t_whole: float
+    half_q: np.ndarray
+    inv_q: np.ndarray
+    half_t: np.ndarray
+    inv_t: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+
+
 class DashcamRenderer:
     """Dashcam frames of a highway-env road seen from its ego vehicle (notebook 01).
 
@@ -355,7 +379,7 @@ class DashcamRenderer:
         for name, value in (("shoulder_width_m", shoulder_width_m), ("vehicle_height_m", vehicle_height_m),
                             ("max_distance_m", max_distance_m)):
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name}={value}: must be a number > 0 (m)")
+                raise LightingError(f"DashcamRenderer {name}={value}: must be a number > 0 (m)")
         self.camera, self.lighting, self.bonnet, self.seed = camera, lighting, bool(bonnet), seed
         self.shoulder_width_m, self.vehicle_height_m = float(shoulder_width_m), float(vehicle_height_m)
         self.max_distance_m, self.tail_lights = float(max_distance_m), bool(tail_lights)
@@ -494,7 +518,8 @@ class DashcamRenderer:
         plus, minus = lateral + half_q, lateral - half_q
         shoulder = _box(plus, minus, n + 2 * edge, inv_q)
         road = _box(plus - np.float32(edge), minus - np.float32(edge), n, inv_q)
-        marking = self._marking_coverage(group, lateral, edge, t, t_whole, half_q, inv_q, half_t, inv_t)
+        fp = _Footprints(lateral, t, t_whole, half_q, inv_q, half_t, inv_t, plus, minus)
+        marking = self._marking_coverage(group, fp, edge)
         ends = self._along_coverage(group, t, t_whole, half_t, inv_t, reach)
         if ends is not None:                              # rows that see an end of the group
             part, along = ends
@@ -503,8 +528,7 @@ class DashcamRenderer:
         for name, cov in (("road", road), ("shoulder", shoulder), ("marking", marking)):
             layers[name][rows] += cov
         if layers["shade"] is not None:
-            self._add_shadows(group, layers["shade"][rows], t + np.float32(t_whole), half_t, inv_t,
-                              plus, minus, inv_q, ends)
+            self._add_shadows(group, layers["shade"][rows], fp, ends)
 
     def _half_footprints(self, group, pose, rows: slice, turn):
         """Half the pixel footprints across (in lanes) and along (in periods) the lane, and
@@ -542,8 +566,10 @@ class DashcamRenderer:
         shift = np.float32(t_whole)
         return part, _box(t[part] + half_t[part] + shift, t[part] - half_t[part] + shift, end, inv_t[part])
 
-    def _marking_coverage(self, group, lateral, edge, t, t_whole, half_q, inv_q, half_t, inv_t):
+    @staticmethod
+    def _marking_coverage(group, fp: _Footprints, edge: float):
         """Coverage of the nearest boundary's line: its stripe across, its dashes along."""
+        lateral, t, t_whole, half_q, inv_q, half_t, inv_t = fp[:7]
         k_frac = lateral + np.float32(1.5 - edge)              # boundary k at k + 1.5
         k1 = np.floor(k_frac)                                  # nearest boundary + 1
         k_frac -= k1
@@ -572,14 +598,15 @@ class DashcamRenderer:
         cov *= weight
         return cov
 
-    def _add_shadows(self, group, shade, t, half_t, inv_t, plus, minus, inv_q, along) -> None:
+    def _add_shadows(self, group, shade, fp: _Footprints, along) -> None:
         """Darken the ground under the shadow bands of this group's stretch of road."""
-        light = self.lighting
+        light, half_t, inv_t, inv_q, plus, minus = self.lighting, fp.half_t, fp.inv_t, fp.inv_q, fp.plus, fp.minus
+        t = fp.t + np.float32(fp.t_whole)                    # absolute, in periods
         margin = 4.0 / group.width                           # bands reach 4 m past the shoulders
         across = _box(plus + np.float32(margin), minus + np.float32(margin),
                       group.n + 2 * (self.shoulder_width_m / group.width + margin), inv_q)
         spacing, (lo, hi) = light.shadow_spacing_m / STRIPE_SPACING, light.shadow_length_m
-        station = t + np.float32(group.station_offset / STRIPE_SPACING)   # t: absolute, in periods
+        station = t + np.float32(group.station_offset / STRIPE_SPACING)
         cells = np.floor(station * np.float32(1 / spacing))
         local = station - cells * np.float32(spacing)
         u_start, u_length, u_present = _hash_uniforms(cells, light.shadow_seed)

@@ -4,8 +4,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ...controls import Controls
+from ...errors import CourseError
 from ...presets import CONSTANT_THROTTLE
 from ..backends.base import Observation
+
+
+class DriverSettingError(CourseError, ValueError):
+    """A driver setting out of its range (the message names the setting)."""
 
 
 @dataclass

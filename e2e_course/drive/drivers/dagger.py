@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...controls import Controls
-from .base import Driver, DriverOutput
+from .base import Driver, DriverOutput, DriverSettingError
 
 
 def beta_schedule(round_: int, decay: float = 0.5) -> float:
@@ -27,7 +27,7 @@ class DaggerDriver(Driver):
 
     def __init__(self, model: Driver, expert, beta: float, seed: int = 0):
         if not 0.0 <= beta <= 1.0:
-            raise ValueError(f"beta is a probability in [0, 1], got {beta}")
+            raise DriverSettingError(f"DAgger beta={beta}: must be a probability in [0, 1]")
         self.model, self.expert, self.beta = model, expert, float(beta)
         self.rng = np.random.default_rng(seed)
         self.expert_steps = self.steps = 0

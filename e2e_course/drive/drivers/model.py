@@ -17,7 +17,9 @@ from ...data.preprocess import PreprocessConfig, PreprocessError, preprocess
 from ...errors import CourseError
 from ...learn.checkpoint import load_model
 from ...presets import STEERING_GAIN, THROTTLE_CAP
-from .base import Driver, DriverOutput
+from .base import Driver, DriverOutput, DriverSettingError
+
+TORCH_THREADS = torch.get_num_threads()      # torch's own count in this process, before any driver set one
 
 
 class ModelMismatchError(CourseError, ValueError):
@@ -34,7 +36,9 @@ class ModelDriver(Driver):
             device = pick_device(device)
             model, meta = load_model(checkpoint, device=device)
         if not 0 < throttle_cap <= 1:
-            raise ValueError(f"throttle_cap is a fraction of full throttle in (0, 1], got {throttle_cap}")
+            raise DriverSettingError(f"throttle_cap={throttle_cap}: must be a fraction of full throttle in (0, 1]")
+        if cpu_threads is not None and cpu_threads < 0:
+            raise DriverSettingError(f"cpu_threads={cpu_threads}: must be >= 0 (0: torch's own count)")
         self.model, self.meta = model.eval(), meta
         self.device = next(model.parameters()).device
         self.config = PreprocessConfig.from_dict(meta["preprocess"])
@@ -42,11 +46,16 @@ class ModelDriver(Driver):
         self.name = self.kind
         self.steering_gain, self.throttle_cap = float(steering_gain), float(throttle_cap)
         self.last_raw = (math.nan, math.nan)
-        # At batch 1 PilotNet and EfficientNet-Lite0 gain little from more threads, and OpenMP threads
-        # that spin while the simulator (or anything else) holds a core slowed PilotNet 10-100x; VGG-19
-        # is big enough to profit from every core (bench/drive.py). None: 1 thread for the first two,
-        # torch's own for VGG-19.
+        # At batch 1 PilotNet and EfficientNet-Lite0 gain little from more threads, and OpenMP threads that
+        # spin while the simulator (or anything else) holds a core slow PilotNet down many times over; VGG-19
+        # is big enough to profit from every core (bench/drive.py). None: 1 thread for the first two, torch's
+        # own for VGG-19. Set once per episode (reset), not per step: torch's count is process-wide.
         self.cpu_threads = cpu_threads if cpu_threads is not None else (0 if self.kind == "vgg19" else 1)
+
+    def use_threads(self) -> None:
+        """Give torch this driver's CPU thread count (``cpu_threads``; 0: torch's own); on a GPU, nothing."""
+        if self.device.type == "cpu":
+            torch.set_num_threads(self.cpu_threads or TORCH_THREADS)
 
     def check_backend(self, backend) -> None:
         """Fail before driving if this checkpoint cannot take the backend's frames: another view,
@@ -71,6 +80,7 @@ class ModelDriver(Driver):
     def reset(self, seed=None, backend=None) -> None:
         if backend is not None:
             self.check_backend(backend)
+        self.use_threads()
 
     def controls_from_prediction(self, steering_norm: float, throttle_norm: float) -> DriverOutput:
         """Gain, cap and clipping applied to one normalised prediction (tested on its own)."""
@@ -83,13 +93,7 @@ class ModelDriver(Driver):
     @torch.inference_mode()
     def predict(self, frame: np.ndarray) -> tuple[float, float]:
         x = preprocess(frame, self.config)[None].to(self.device)
-        threads = torch.get_num_threads()
-        if self.device.type == "cpu" and self.cpu_threads:
-            torch.set_num_threads(self.cpu_threads)
-        try:
-            y = self.model(x)[0].float().cpu().numpy()
-        finally:
-            torch.set_num_threads(threads)
+        y = self.model(x)[0].float().cpu().numpy()
         return float(y[0]), float(y[1])
 
     def act(self, obs) -> DriverOutput:
