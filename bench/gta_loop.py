@@ -42,7 +42,7 @@ def main():
 
     import torch
 
-    from e2e_course.drive.backends.gta import GTABackend
+    from e2e_course.drive.backends.gta import GTABackend, GTAConfig
     from e2e_course.controls import Controls
     from e2e_course.drive.drivers.base import Driver, DriverOutput
     from e2e_course.gta.capture import ScreenCapture
@@ -93,7 +93,8 @@ def main():
                 return DriverOutput(Controls.from_normalized(1.5 * s, min(th, 0.6), clip=True), strategy="model")
 
         pad = MemoryVirtualPad()
-        backend = GTABackend(capture=cap, vpad=SafePad(pad), fps=1000.0, wait_for_start=False, supervisor_key=None)
+        backend = GTABackend(GTAConfig(fps=1000.0, wait_for_start=False, supervisor_key=None), capture=cap,
+                             vpad=SafePad(pad))
         with backend:
             run_episode(backend, PilotNetDriver(), max_steps=args.steps + 10)
             lat = backend.latencies_ms[10:]        # drop warm-up steps

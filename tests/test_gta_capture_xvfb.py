@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.drive.drivers.base import ConstantDriver
 from e2e_course.gta.capture import CaptureError, ScreenCapture
 from e2e_course.gta.vpad import MemoryVirtualPad, SafePad
@@ -93,8 +93,8 @@ def test_gta_backend_over_a_real_screen(display, window):
         def episode_end(self, summary):
             pass
 
-    with GTABackend(capture=cap, vpad=SafePad(pad, watchdog=False), fps=30, resize=(160, 120),
-                    wait_for_start=False, supervisor_key=None) as b:
+    with GTABackend(GTAConfig(fps=30, resize=(160, 120), wait_for_start=False, supervisor_key=None),
+                    capture=cap, vpad=SafePad(pad, watchdog=False)) as b:
         summary = run_episode(b, ConstantDriver(5, 10), [Keep()], max_steps=3)
     assert summary.steps == 3 and len(frames) == 4
     import cv2
@@ -134,7 +134,7 @@ def test_recorded_capture_settings_drive_the_same_grab(display, window, tmp_path
         return GamepadReader(PadMapping(), joystick=js, pump=js.advance)
 
     cap = ScreenCapture(region=(10, 20, 160, 120), window="Known", locate=locate_window, display=display)
-    rec = GTABackend(capture=cap, resize=(80, 60), fps=30, wait_for_start=False)
+    rec = GTABackend(GTAConfig(resize=(80, 60), fps=30, wait_for_start=False), capture=cap)
     record_human(rec, tmp_path / "g", driver=GamepadDriver(reader(3), say=None))
     rec.close()
     ds = open_dataset(tmp_path / "g")
@@ -143,8 +143,9 @@ def test_recorded_capture_settings_drive_the_same_grab(display, window, tmp_path
                        "size": [160, 120], "resize": [80, 60], "fps": 30.0}
     meta = {"capture": capture, "frame_shape": list(ds.frame_shape)}
     args = type("Args", (), {"window": None, "region": None, "resize": None, "fps": None})()
-    game = gta_backend(args, meta, vpad=SafePad(MemoryVirtualPad(), watchdog=False), human=reader(50),
-                       wait_for_start=False, supervisor_key=None, display=display, locate=locate_window)
+    game = gta_backend(args, meta, settings={"wait_for_start": False, "supervisor_key": None, "display": display},
+                       vpad=SafePad(MemoryVirtualPad(), watchdog=False), human=reader(50),
+                       hooks=GTAHooks(locate=locate_window))
     with game:
         assert game.capture.region == (110, 70, 160, 120) and game.frame_shape == ds.frame_shape
         expected = cv2.resize(window[20:140, 10:170], (80, 60), interpolation=cv2.INTER_AREA)

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from e2e_course.drive.backends.gta import GTABackend, check_resize
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks, check_resize
 from e2e_course.commands.drive import capture_size_note, gta_backend, gta_capture_options
 from e2e_course.data.dataset import open_dataset
 from e2e_course.drive.drivers.gamepad import GamepadDriver
@@ -65,9 +65,9 @@ def test_a_region_that_does_not_fit_the_window_is_refused():
 
 def test_a_grab_of_another_size_is_noted():
     meta = {"capture": RECORDED}
-    game = GTABackend(capture=SyntheticCapture(141, 701), resize=(320, 64), wait_for_start=False)
+    game = GTABackend(GTAConfig(resize=(320, 64), wait_for_start=False), capture=SyntheticCapture(141, 701))
     assert capture_size_note(meta, game) is None
-    small = GTABackend(capture=SyntheticCapture(120, 640), resize=(320, 64), wait_for_start=False)
+    small = GTABackend(GTAConfig(resize=(320, 64), wait_for_start=False), capture=SyntheticCapture(120, 640))
     note = capture_size_note(meta, small)
     assert note.startswith("note: the game grab is 640x120, smaller than the 701x141") and "320x64" in note
 
@@ -80,8 +80,8 @@ def gta_run(tmp_path_factory):
     for ep in range(3):
         frames = [pad_frame(0.3 * ((i % 7) - 3) / 3, rt=0.5) for i in range(30)] + [pad_frame(buttons={6})]
         js = ScriptedJoystick(frames)
-        game = GTABackend(capture=SyntheticCapture(90, 160), resize=(80, 45), fps=10, wait_for_start=False,
-                          sleep=lambda s: None)
+        game = GTABackend(GTAConfig(resize=(80, 45), fps=10, wait_for_start=False), capture=SyntheticCapture(90, 160),
+                          hooks=GTAHooks(sleep=lambda s: None))
         record_human(game, root / "data", driver=GamepadDriver(GamepadReader(PadMapping(), joystick=js,
                                                                              pump=js.advance), say=None))
     result = train(root / "data", "pilotnet", root / "run", preset="quick", epochs=1, progress=False, log=None)
@@ -100,15 +100,17 @@ def test_drive_picks_up_the_recorded_size_and_drives(gta_run):
     _, ckpt = gta_run
     driver = ModelDriver(ckpt)
     pad = MemoryVirtualPad()
-    game = gta_backend(cli(), driver.meta, capture=SyntheticCapture(90, 160), vpad=SafePad(pad, watchdog=False),
-                       human=idle_pad(), wait_for_start=False, supervisor_key=None, sleep=lambda s: None)
+    game = gta_backend(cli(), driver.meta, settings={"wait_for_start": False, "supervisor_key": None},
+                       capture=SyntheticCapture(90, 160), vpad=SafePad(pad, watchdog=False), human=idle_pad(),
+                       hooks=GTAHooks(sleep=lambda s: None))
     assert game.frame_shape == (45, 80, 3) and game.fps == 10.0
     with game:
         summary = run_episode(game, driver, max_steps=5)
     assert summary.steps == 5 and len(pad.sent) >= 5
     # a size other than the learned one is refused before the car moves
-    other = gta_backend(cli(resize="100x50"), driver.meta, capture=SyntheticCapture(90, 160), vpad="memory",
-                        human=idle_pad(), wait_for_start=False, supervisor_key=None, sleep=lambda s: None,
-                        hold_on_close=0.0)
+    other = gta_backend(cli(resize="100x50"), driver.meta,
+                        settings={"wait_for_start": False, "supervisor_key": None, "hold_on_close": 0.0},
+                        capture=SyntheticCapture(90, 160), vpad="memory", human=idle_pad(),
+                        hooks=GTAHooks(sleep=lambda s: None))
     with other, pytest.raises(ModelMismatchError, match=r"trained on frames \(45, 80, 3\).*\(50, 100, 3\)"):
         run_episode(other, driver, max_steps=5)

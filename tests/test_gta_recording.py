@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from e2e_course.drive.backends import make_backend
-from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.controls import Controls
 from e2e_course.data.dataset import STRATEGIES, open_dataset
 from e2e_course.drive.drivers.base import ConstantDriver
@@ -31,8 +31,10 @@ def no_sleep(_):
     pass
 
 
-def game(capture=None, **kw):
-    return GTABackend(capture=capture or SyntheticCapture(), fps=10, wait_for_start=False, sleep=no_sleep, **kw)
+def game(capture=None, vpad=None, human=None, key="auto"):
+    hooks = GTAHooks(sleep=no_sleep, key=None if isinstance(key, str) or key is None else key)
+    config = GTAConfig(fps=10, wait_for_start=False, supervisor_key=key if isinstance(key, str) or key is None else None)
+    return GTABackend(config, capture=capture or SyntheticCapture(), vpad=vpad, human=human, hooks=hooks)
 
 
 class Statuses(Observer):
@@ -97,7 +99,8 @@ def test_recording_resumes_into_same_dataset(tmp_path):
 
 
 def test_make_backend_gta_with_injected_parts():
-    b = make_backend("gta", capture=SyntheticCapture(66, 200), wait_for_start=False, fps=5, resize=(100, 33))
+    b = make_backend("gta", config=GTAConfig(wait_for_start=False, fps=5, resize=(100, 33)),
+                     capture=SyntheticCapture(66, 200))
     assert b.name == "gta" and b.fps == 5.0 and b.frame_shape == (33, 100, 3)
     obs = b.reset()
     assert obs.frame.shape == (33, 100, 3) and obs.frame.dtype == np.uint8
@@ -114,7 +117,7 @@ def test_model_driving_sends_controls_and_counts_takeover():
              + [pad_frame(-0.6, lt=0.5)]                       # drives (relayed)
              + [pad_frame(0.0, buttons={PAUSE})]               # hands back
              + [pad_frame()] * 20)
-    backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), supervisor_key=None)
+    backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), key=None)
     statuses = Statuses()
     model = ConstantDriver(steering=10, throttle=20)
     summary = run_episode(backend, model, [statuses], max_steps=6, on_failure="reset")
@@ -139,7 +142,7 @@ def test_supervisor_key_intervention_and_quit_ends_episode():
     keys = iter([False, True, False, False, True] + [False] * 50)
     key = KeyPoller("F8", is_down=lambda: next(keys))
     human = [pad_frame()] * 5 + [pad_frame(buttons={QUIT})] + [pad_frame()] * 5
-    backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), supervisor_key=key)
+    backend = game(vpad=SafePad(pad, watchdog=False), human=reader_for(human), key=key)
     statuses = Statuses()
     summary = run_episode(backend, ConstantDriver(0, 10), [statuses], max_steps=50, on_failure="ignore")
     assert summary.interventions == 1

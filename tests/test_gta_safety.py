@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.controls import NEUTRAL, Controls
 from e2e_course.drive.drivers.base import Driver, DriverOutput
 from e2e_course.gta.deps import CaptureError
@@ -35,8 +35,8 @@ class FlakyModel(Driver):
 def backend(pad, capture=None, **kw):
     kw.setdefault("watchdog", False)
     safe = SafePad(pad, watchdog=kw.pop("watchdog"), stall_seconds=kw.pop("stall_seconds", 0.5))
-    return GTABackend(capture=capture or SyntheticCapture(), vpad=safe, fps=50, wait_for_start=False,
-                      supervisor_key=None, sleep=lambda s: None)
+    return GTABackend(GTAConfig(fps=50, wait_for_start=False, supervisor_key=None),
+                      capture=capture or SyntheticCapture(), vpad=safe, hooks=GTAHooks(sleep=lambda s: None))
 
 
 @pytest.mark.parametrize("exc", [RuntimeError("model crashed"), KeyboardInterrupt()])

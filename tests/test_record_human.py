@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from e2e_course.drive.backends import make_backend
-from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.data.balance import dataset_balance_report
 from e2e_course.cli import main
 from e2e_course.commands import record_human as cmd
@@ -135,8 +135,8 @@ def test_quitting_before_the_first_frame_leaves_no_folder(tmp_path, highway):
 
 # -- the game ------------------------------------------------------------------------------------------
 def game(shape=(90, 160), resize=None, human=None):
-    return GTABackend(capture=SyntheticCapture(*shape), fps=10, wait_for_start=False, sleep=lambda s: None,
-                      resize=resize, human=human)
+    return GTABackend(GTAConfig(fps=10, wait_for_start=False, resize=resize), capture=SyntheticCapture(*shape),
+                      human=human, hooks=GTAHooks(sleep=lambda s: None))
 
 
 def pad(frames):

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from e2e_course.drive.backends import make_backend
-from e2e_course.drive.backends.gta import GTABackend
+from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.cli import main
 from e2e_course.controls import Controls
@@ -147,8 +147,9 @@ def test_pad_takeover_in_the_game_is_relayed_and_recorded(tmp_path):
     js = ScriptedJoystick(frames)
     reader = GamepadReader(PadMapping(), joystick=js, pump=js.advance)
     vpad = MemoryVirtualPad()
-    game = GTABackend(capture=SyntheticCapture(), vpad=SafePad(vpad, watchdog=False), human=reader, supervise=False,
-                      fps=10, wait_for_start=False, supervisor_key=None, sleep=lambda s: None)
+    game = GTABackend(GTAConfig(supervise=False, fps=10, wait_for_start=False, supervisor_key=None),
+                      capture=SyntheticCapture(), vpad=SafePad(vpad, watchdog=False), human=reader,
+                      hooks=GTAHooks(sleep=lambda s: None))
     driver = SupervisedDriver(ConstantDriver(10, 20), GamepadDriver(reader, say=None), InputTakeover(idle_seconds=0.0))
     steps, rec = Steps(), TakeoverRecorder(tmp_path / "g", game)
     with game:

@@ -155,17 +155,19 @@ def capture_size_note(meta: dict, backend) -> str | None:
             f"of view at another size: set the game window to {size[0]}x{size[1]}, or pass --region")
 
 
-def gta_backend(args, meta: dict, person=None, **inject):
+def gta_backend(args, meta: dict, person=None, settings: dict | None = None, **parts):
     """The game at the learned size; a person's pad supervises (in the backend, or, with
-    ``person``, through the supervised driver that records the takeovers)."""
+    ``person``, through the supervised driver that records the takeovers). ``settings``: more
+    :class:`~e2e_course.drive.backends.gta.GTAConfig` fields; ``parts``: the backend's ``capture``,
+    ``vpad``, ``human`` or ``hooks`` instead of the real ones (tests)."""
     from ..drive.backends import make_backend
-    options = gta_capture_options(meta, args)
-    reader = inject.pop("human", None) or getattr(person, "reader", None)
+    from ..drive.backends.gta import GTAConfig
+    config = GTAConfig(**gta_capture_options(meta, args), supervise=person is None, **(settings or {}))
+    reader = parts.pop("human", None) or getattr(person, "reader", None)
     if reader is None:
         from ..gta.gamepad import GamepadReader
         reader = GamepadReader()
-    backend = make_backend("gta", vpad=inject.pop("vpad", "auto"), human=reader, supervise=person is None,
-                           **options, **inject)
+    backend = make_backend("gta", config=config, vpad=parts.pop("vpad", "auto"), human=reader, **parts)
     note = capture_size_note(meta, backend)
     if note:
         print(note)

@@ -59,8 +59,9 @@ def make_driver(kind: str, mapping_path=None):
 def make_world(args, driver):
     from ..drive.backends import make_backend
     if args.backend == "gta":
-        return make_backend("gta", fps=args.fps, resize=parse_size(args.resize), human=getattr(driver, "reader", None),
-                            **capture_target(args.window, args.region))
+        from ..drive.backends.gta import GTAConfig
+        config = GTAConfig(fps=args.fps, resize=parse_size(args.resize), **capture_target(args.window, args.region))
+        return make_backend("gta", config=config, human=getattr(driver, "reader", None))
     from ..evaluation.metrics import load_scenario_config
     scenario = load_scenario_config(args.scenario_config)
     if args.minutes:

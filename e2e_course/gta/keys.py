@@ -8,8 +8,14 @@ from __future__ import annotations
 
 import sys
 
+from ..errors import CourseError
+
 VK = {**{f"F{i}": 0x6F + i for i in range(1, 13)}, "SPACE": 0x20, "PAUSE": 0x13, "SCROLL": 0x91,
       "INSERT": 0x2D, "HOME": 0x24, "END": 0x23}
+
+
+class SupervisorKeyError(CourseError, ValueError):
+    """A supervisor key this module cannot read (the message lists the ones it can)."""
 
 
 class KeyPoller:
@@ -18,7 +24,7 @@ class KeyPoller:
     def __init__(self, key: str = "F8", is_down=None):
         name = key.upper()
         if name not in VK:
-            raise ValueError(f"supervisor key must be one of {sorted(VK)}, got {key!r}")
+            raise SupervisorKeyError(f"supervisor key {key!r}: must be one of {sorted(VK)}")
         self.key = name
         if is_down is None:
             if sys.platform != "win32":

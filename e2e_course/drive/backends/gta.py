@@ -29,14 +29,16 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from ...controls import Controls
+from ...errors import CourseError
 from ...gta.capture import ScreenCapture
 from ...gta.deps import CaptureError
-from ...gta.keys import KeyPoller
+from ...gta.keys import VK, KeyPoller
 from ...gta.vpad import SafePad, VirtualPad, open_virtual_pad
 from .base import DrivingStatus, Observation
 
@@ -55,71 +57,133 @@ def check_resize(resize) -> tuple[int, int]:
     return width, height
 
 
+class GTASettingError(CourseError, ValueError):
+    """A GTA backend setting out of its range (the message names the setting)."""
+
+
+@dataclass(frozen=True)
+class GTAConfig:
+    """Every setting of the game backend (see :class:`GTABackend`).
+
+    ``region`` and ``window``: what to grab (``region`` with ``window`` is a region inside the
+    window's client area); ``fps`` paces the loop (the paper ran at 5-10 FPS); ``resize=(width,
+    height)`` shrinks each grab (INTER_AREA) before it is stored or seen. ``supervisor_key``:
+    ``"auto"`` (F8 where a global key can be read, else none), a key name, or None.
+    ``takeover_threshold``: how far (fraction of full) the person's stick or trigger must move
+    to take over. The virtual pad's watchdog brakes after ``stall_seconds`` without a command
+    for ``brake_seconds`` (None: until the next command), and on close for ``hold_on_close``
+    seconds. ``wait_for_start``: ask the person to say go at each reset. ``display`` and
+    ``capture_backend``: the screen and the capture library (``auto``, ``mss``, ``dxcam``).
+    ``supervise=False`` leaves takeovers to the driver (``drive --record-takeovers``).
+    """
+
+    region: tuple | None = None
+    window: str | None = None
+    fps: float = 10.0
+    resize: tuple | None = None
+    supervisor_key: str | None = "auto"
+    takeover_threshold: float = 0.3
+    stall_seconds: float = 0.5
+    brake_seconds: float | None = 3.0
+    hold_on_close: float = 1.0
+    wait_for_start: bool = True
+    display: str | None = None
+    capture_backend: str = "auto"
+    supervise: bool = True
+
+    def __post_init__(self):
+        def positive(name, value, zero_ok=False):
+            ok = isinstance(value, (int, float)) and math.isfinite(value) and (value >= 0 if zero_ok else value > 0)
+            if not ok:
+                raise GTASettingError(f"GTAConfig.{name}={value!r}: must be a number {'>=' if zero_ok else '>'} 0")
+        positive("fps", self.fps)
+        positive("stall_seconds", self.stall_seconds)
+        positive("hold_on_close", self.hold_on_close, zero_ok=True)
+        if self.brake_seconds is not None:
+            positive("brake_seconds", self.brake_seconds, zero_ok=True)
+        if not (isinstance(self.takeover_threshold, (int, float)) and 0 < self.takeover_threshold <= 1):
+            raise GTASettingError(f"GTAConfig.takeover_threshold={self.takeover_threshold!r}: must be a fraction of "
+                                  "full stick or trigger in (0, 1]")
+        key = self.supervisor_key
+        if key is not None and key != "auto" and str(key).upper() not in VK:
+            raise GTASettingError(f"GTAConfig.supervisor_key={key!r}: must be 'auto', None or one of {sorted(VK)}")
+        if self.resize is not None:
+            try:
+                object.__setattr__(self, "resize", check_resize(self.resize))
+            except CaptureError as exc:
+                raise GTASettingError(f"GTAConfig.{exc}") from None
+
+
+@dataclass(frozen=True)
+class GTAHooks:
+    """What the backend calls out to, injectable for tests: how the person is asked to start
+    (``prompt``), how time passes (``clock``, ``sleep``), how a window is found (``locate``) and,
+    instead of the key ``GTAConfig.supervisor_key`` names, any object with ``poll()`` (``key``)."""
+
+    prompt: object = input
+    clock: object = time.perf_counter
+    sleep: object = time.sleep
+    locate: object = None
+    key: object = None
+
+
+def supervisor_key(config: GTAConfig, hooks: GTAHooks, say=print):
+    """The supervisor key's poller (None: the pad's intervene button and takeovers are the signal).
+    Where ``"auto"`` finds no global key, that is said once, not silently dropped."""
+    if hooks.key is not None or config.supervisor_key is None:
+        return hooks.key
+    if config.supervisor_key != "auto":
+        return KeyPoller(config.supervisor_key)
+    try:
+        return KeyPoller("F8")
+    except OSError as exc:
+        if say is not None:
+            say(f"supervisor key F8 is off ({exc}); the pad's intervene button or a takeover signals an "
+                "intervention")
+        return None
+
+
 class GTABackend:
     """The game behind a screen region and a (virtual) pad; see the module docstring.
 
-    ``capture``: anything with ``grab()`` and ``frame_shape`` (default: a
-    :class:`ScreenCapture` of ``region`` or ``window``). ``human``: a
-    :class:`~e2e_course.gta.gamepad.GamepadReader` on the person's real pad (for
-    takeovers, the start prompt and relaying). ``resize=(width, height)`` shrinks each
-    grab (INTER_AREA) before it is stored or seen. ``fps`` paces the loop (the paper ran
-    at 5-10 FPS). ``vpad`` given by name or as a bare VirtualPad is wrapped in a SafePad
-    that, on close, brakes for ``hold_on_close`` seconds before letting go. ``region`` with
-    ``window`` is a region inside the window's client area (``locate`` finds the window;
-    tests inject it).
+    ``config``: a :class:`GTAConfig`. ``capture``: anything with ``grab()`` and ``frame_shape``
+    (default: a :class:`ScreenCapture` of the config's ``region`` or ``window``). ``vpad``: None
+    (recording), a name (``"auto"``, ``"vgamepad"``, ``"vjoy"``), a bare VirtualPad (wrapped in a
+    SafePad with the config's watchdog times) or a SafePad. ``human``: a
+    :class:`~e2e_course.gta.gamepad.GamepadReader` on the person's real pad (for takeovers, the
+    start prompt and relaying). ``hooks``: :class:`GTAHooks`.
     """
 
     name = "gta"
     view = "screen"              # what the model sees: a grab of the game window
     paced = True                   # step() holds the rate itself (drivers need not sleep)
 
-    def __init__(self, region=None, window: str | None = None, capture=None, vpad=None, human=None,
-                 fps: float = 10.0, resize=None, supervisor_key: str | None = "auto",
-                 takeover_threshold: float = 0.3, stall_seconds: float = 0.5, brake_seconds: float | None = 3.0,
-                 hold_on_close: float = 1.0,
-                 wait_for_start: bool = True, prompt=input, display: str | None = None,
-                 capture_backend: str = "auto", clock=time.perf_counter, sleep=time.sleep,
-                 supervise: bool = True, locate=None):
-        self.fps = float(fps)
-        if not self.fps > 0:
-            raise ValueError(f"fps must be positive, got {fps!r}")
-        self.resize = None if resize is None else check_resize(resize)
+    def __init__(self, config: GTAConfig = GTAConfig(), capture=None, vpad=None, human=None,
+                 hooks: GTAHooks = GTAHooks()):
+        self.config = config
+        self.fps, self.resize = float(config.fps), config.resize
         self.capture = capture if capture is not None else ScreenCapture(
-            region=region, window=window, backend=capture_backend, display=display, locate=locate)
+            region=config.region, window=config.window, backend=config.capture_backend, display=config.display,
+            locate=hooks.locate)
         h, w, _ = self.capture.frame_shape
         self.frame_shape = (self.resize[1], self.resize[0], 3) if self.resize else (h, w, 3)
         if vpad is None or isinstance(vpad, SafePad):
             self.pad = vpad
         else:
             raw = vpad if isinstance(vpad, VirtualPad) else open_virtual_pad(vpad)
-            self.pad = SafePad(raw, stall_seconds=stall_seconds, brake_seconds=brake_seconds,
-                               hold_on_close=hold_on_close)
-        self.human, self.supervise = human, supervise
-        self.key = self._supervisor_key(supervisor_key) if supervise else None
-        self.takeover_threshold = takeover_threshold
-        self.wait_for_start, self.prompt = wait_for_start, prompt
-        self.clock, self.sleep = clock, sleep
-        self._t0 = self._next = clock()
+            self.pad = SafePad(raw, stall_seconds=config.stall_seconds, brake_seconds=config.brake_seconds,
+                               hold_on_close=config.hold_on_close)
+        self.human, self.supervise = human, config.supervise
+        self.key = supervisor_key(config, hooks) if config.supervise and self.pad is not None else None
+        self.takeover_threshold = config.takeover_threshold
+        self.wait_for_start, self.prompt = config.wait_for_start, hooks.prompt
+        self.clock, self.sleep = hooks.clock, hooks.sleep
+        self._t0 = self._next = self.clock()
         self._captured_at = None
         self.interventions = 0
         self.intervention_times: list[float] = []
         self.human_seconds = 0.0
         self.latencies_ms: list[float] = []     # capture of the frame the driver saw -> pad output
-
-    @staticmethod
-    def _supervisor_key(key):
-        if key is None or not isinstance(key, str):
-            return key                     # None, or an object with poll() (tests)
-        if key == "auto":
-            try:
-                return KeyPoller("F8")
-            except OSError:
-                return None                # not Windows: the pad's intervene button is the signal
-        return KeyPoller(key)
-
-    @property
-    def driving(self) -> bool:
-        return self.pad is not None
 
     def capture_settings(self) -> dict:
         """How the frames are grabbed, for the manifest: ``window`` (title or None), ``region``

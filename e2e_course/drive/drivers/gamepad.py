@@ -34,15 +34,16 @@ class GamepadDriver(Driver):
     """
 
     name = "gamepad"
+    scale = 3                    # the window shows each frame pixel as scale x scale screen pixels
 
-    def __init__(self, reader=None, show: bool | None = None, scale: int = 3, rotate: int | None = None,
+    def __init__(self, reader=None, show: bool | None = None, rotate: int | None = None,
                  realtime: bool | None = None, clock=time.perf_counter, sleep=time.sleep, say=print,
                  takeover_deadzone: float = 0.3):
         if reader is None:
             from ...gta.gamepad import GamepadReader
             reader = GamepadReader()
         self.reader = reader
-        self.show, self.scale, self.rotate, self.realtime = show, scale, rotate, realtime
+        self.show, self.rotate, self.realtime = show, rotate, realtime
         self.clock, self.sleep, self.say = clock, sleep, say
         self.takeover_deadzone = takeover_deadzone
         self.strategy = UNTAGGED
