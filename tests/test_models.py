@@ -9,7 +9,6 @@ from e2e_course.learn.models import (
     build_model,
     count_parameters,
     describe,
-    vgg_feature_shape,
 )
 
 PILOTNET_PARAMS = 252_236        # conv 131,348 + FC 120,882 + input BatchNorm 6
@@ -51,7 +50,7 @@ def vgg():
 
 
 def test_vgg_shapes_and_counts(vgg):
-    assert vgg_feature_shape() == (512, 2, 6)
+    assert vgg.feature_shape == (512, 2, 6)
     assert vgg(torch.zeros(2, *INPUT_SHAPE)).shape == (2, 2)
     trainable, frozen = count_parameters(vgg)
     assert frozen == VGG19_CONV_PARAMS

@@ -81,24 +81,12 @@ def vgg19_features() -> nn.Sequential:
     return features
 
 
-def vgg_feature_shape(input_shape=INPUT_SHAPE) -> tuple[int, int, int]:
-    """Shape of the conv features for ``input_shape``: (512, 2, 6) at 66x200 (5 max-pools)."""
-    h, w = input_shape[1], input_shape[2]
-    for _ in range(5):
-        h, w = h // 2, w // 2
-    if h < 1 or w < 1:
-        raise ModelError(f"input {tuple(input_shape)} is too small for VGG-19's 5 max-pools")
-    return 512, h, w
-
-
 class TransferHead(nn.Module):
     """The new fully connected head trained on a frozen backbone's features.
 
     Its output layer starts at zero, so the untrained head predicts the centre of the label
-    range: the backbones' features are large (EfficientNet-Lite0's have a spread of about 2
-    over 6,720 values), and a randomly initialised output would spend the first epochs undoing
-    its own scale (on 3,000 dashcam frames: best validation loss 0.057 after 2 epochs, against
-    0.063 after 7 with a random output layer).
+    range: the backbones' features are large, and a randomly initialised output would spend the
+    first epochs undoing its own scale (it reached a worse validation loss in more epochs).
     """
 
     def __init__(self, in_features: int, hidden=(256, 64), dropout: float = 0.5, activation: str = "relu"):

@@ -52,7 +52,7 @@ from .checkpoint import (
 )
 from .device import pick_device
 from .distributed import Context, all_finite, barrier, context, reduction_device, start, stop, sum_all, wrap
-from .features import Backbone, CacheSettings, cached_features
+from .features import Backbone, CacheSettings, cached_features, variant_labels
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
 
 # The colour pipeline per model (notebook 03 explains the choice for the transfer models).
@@ -261,8 +261,7 @@ class FeatureBatches:
                 m = var == j
                 if m.any():
                     x[m] = self.arrays[name][self.rows[name][k[m]]]
-                    if "flip" in name:
-                        y[m, 0] *= -1
+                    y[m] = variant_labels(y[m], name)
             yield torch.from_numpy(x).to(self.device), torch.from_numpy(y).to(self.device)
 
     def __len__(self):
