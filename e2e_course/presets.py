@@ -23,6 +23,9 @@ EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation nev
 TAKEOVER_SEED_BASE = 20_000    # seeds of drives whose takeovers are recorded (apart from both)
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
 DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.sim.views)
+LOCKSTEP_MAX_BATCH = 8         # at most this many episodes driven side by side by one worker
+LOCKSTEP_MIN_GAIN = 0.10       # a bigger batch must cut the decision time per frame by this fraction
+CHANNELS_LAST_MODELS = ("efficientnet_lite0",)   # faster on a CPU in channels-last memory (bench/suite.py)
 
 # -- the road and traffic the expert records in: collection cycles a preset's conditions per episode --
 CONDITIONS = {

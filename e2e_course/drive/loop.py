@@ -53,6 +53,124 @@ class Observer:
 
     def close(self) -> None: ...
 
+    def lane(self) -> Observer:
+        """An observer like this one for another episode driven at the same time
+        (:mod:`~e2e_course.drive.lockstep`). Observers that keep per-episode state override it."""
+        raise TypeError(f"{type(self).__name__} watches one episode at a time; drive with batch 1")
+
+
+@dataclass(frozen=True)
+class EpisodeRules:
+    """What bounds an episode and what a failure does (see :func:`run_episode`)."""
+
+    duration: float | None = None      # simulated s
+    max_steps: int | None = None
+    on_failure: str = "stop"
+
+    def __post_init__(self):
+        if self.on_failure not in FAILURE_POLICIES:
+            raise ValueError(f"on_failure must be one of {FAILURE_POLICIES}, got {self.on_failure!r}")
+
+
+class EpisodeRun:
+    """One episode's stepping: :meth:`start`, then :meth:`advance` with the driver's decision on
+    :attr:`observation` until it returns ``True``; :attr:`summary` holds the result.
+
+    :func:`run_episode` drives one of these; :func:`~e2e_course.drive.lockstep.run_lockstep`
+    drives several side by side, so both loops are this one. ``wall_seconds`` counts the time
+    spent on this episode: its decisions (``driver_ms``) and its steps.
+    """
+
+    def __init__(self, backend: Backend, driver: Driver, observers=(), seed: int | None = None, episode: int = 0,
+                 rules: EpisodeRules = EpisodeRules(), should_stop=None):
+        self.backend, self.driver, self.observers = backend, driver, list(observers)
+        self.rules, self.should_stop = rules, should_stop
+        self.summary = EpisodeSummary(episode=episode, seed=seed)
+        self.observation: Observation | None = None
+        self.done = self._started = self._finished = False
+
+    def start(self) -> bool:
+        """Reset the driver and the backend, tell the observers; returns :attr:`done`."""
+        self.driver.reset(seed=self.summary.seed, backend=self.backend)
+        self.observation = self.backend.reset(seed=self.summary.seed)
+        for o in self.observers:
+            o.episode_start(self.summary, self.observation)
+        self._started = True
+        return self._check_limits()
+
+    def advance(self, decision: DriverOutput, driver_ms: float) -> bool:
+        """Execute ``decision`` (taken in ``driver_ms``); returns whether the episode has ended."""
+        t0 = time.perf_counter()
+        try:
+            self.summary.driver_ms.append(driver_ms)
+            if not self._step(decision):
+                self._check_limits()
+        finally:
+            self.summary.wall_seconds += time.perf_counter() - t0 + driver_ms / 1000.0
+        if self.done:
+            self.finish()
+        return self.done
+
+    def finish(self) -> EpisodeSummary:
+        """End the episode (once): the observers' ``episode_end``. Also after an error."""
+        self.done = True
+        if self._started and not self._finished:
+            self._finished = True
+            for o in self.observers:
+                o.episode_end(self.summary)
+        return self.summary
+
+    def _check_limits(self) -> bool:
+        summary, rules = self.summary, self.rules
+        if rules.max_steps is not None and summary.steps >= rules.max_steps:
+            self.done = True
+        elif rules.duration is not None and self.observation.status.time >= rules.duration - 1e-9:
+            self.done = True
+        elif self.should_stop is not None and self.should_stop():
+            summary.ended_by, self.done = "observer", True
+        return self.done
+
+    def _step(self, decision: DriverOutput) -> bool:
+        """One step of the car; True if it ended the episode."""
+        summary, backend, obs = self.summary, self.backend, self.observation
+        if decision.stop:
+            backend.step(decision.controls)        # the last command (brake, neutral) still reaches the car
+            summary.ended_by = "driver"
+            if decision.failure:
+                summary.driver_failures += 1
+                summary.failure_times.append(obs.status.time)
+                summary.failure_kinds.append("driver")
+                summary.ended_by = "driver_failure"
+            self.done = True
+            return True
+        next_obs = backend.step(decision.controls)
+        summary.steps += 1
+        for o in self.observers:
+            o.step(obs, decision, next_obs)
+        status = next_obs.status
+        summary.time, summary.distance = status.time, status.distance
+        failed = self._record_failure(status)
+        self.observation = next_obs
+        if next_obs.done:
+            summary.ended_by, self.done = "backend", True
+        elif failed and self.rules.on_failure == "stop":
+            summary.ended_by, self.done = "failure", True
+        elif failed and self.rules.on_failure == "reset" and not status.intervention:   # a person already took over
+            self.observation = backend.intervene()
+        return self.done
+
+    def _record_failure(self, status) -> bool:
+        summary = self.summary
+        failed = status.collided or status.out_of_lane or status.intervention
+        if failed:
+            summary.collisions += int(status.collided)
+            summary.lane_departures += int(status.out_of_lane and not status.collided)
+            summary.interventions += int(status.intervention and not (status.collided or status.out_of_lane))
+            summary.failure_times.append(status.time)
+            summary.failure_kinds.append(status.failure_kind or ("intervention" if status.intervention
+                                                                 else "failure"))
+        return bool(failed)
+
 
 def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None = None,
                 episode: int = 0, duration: float | None = None, max_steps: int | None = None,
@@ -65,60 +183,14 @@ def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None
     autonomy metric), or ``ignore`` it. ``should_stop()`` is polled each step (e.g. a
     recorder that has enough frames).
     """
-    if on_failure not in FAILURE_POLICIES:
-        raise ValueError(f"on_failure must be one of {FAILURE_POLICIES}, got {on_failure!r}")
-    summary = EpisodeSummary(episode=episode, seed=seed)
-    driver.reset(seed=seed, backend=backend)
-    obs = backend.reset(seed=seed)
-    for o in observers:
-        o.episode_start(summary, obs)
-    start = time.perf_counter()
+    run = EpisodeRun(backend, driver, observers, seed, episode, EpisodeRules(duration, max_steps, on_failure),
+                     should_stop)
     try:
-        while True:
-            if max_steps is not None and summary.steps >= max_steps:
-                break
-            if duration is not None and obs.status.time >= duration - 1e-9:
-                break
-            if should_stop is not None and should_stop():
-                summary.ended_by = "observer"
-                break
+        done = run.start()
+        while not done:
             t0 = time.perf_counter()
-            decision = driver.act(obs)
-            summary.driver_ms.append((time.perf_counter() - t0) * 1000.0)
-            if decision.stop:
-                backend.step(decision.controls)        # the last command (brake, neutral) still reaches the car
-                summary.ended_by = "driver"
-                if decision.failure:
-                    summary.driver_failures += 1
-                    summary.failure_times.append(obs.status.time)
-                    summary.failure_kinds.append("driver")
-                    summary.ended_by = "driver_failure"
-                break
-            next_obs = backend.step(decision.controls)
-            summary.steps += 1
-            for o in observers:
-                o.step(obs, decision, next_obs)
-            status = next_obs.status
-            summary.time, summary.distance = status.time, status.distance
-            failed = status.collided or status.out_of_lane or status.intervention
-            if failed:
-                summary.collisions += int(status.collided)
-                summary.lane_departures += int(status.out_of_lane and not status.collided)
-                summary.interventions += int(status.intervention and not (status.collided or status.out_of_lane))
-                summary.failure_times.append(status.time)
-                summary.failure_kinds.append(status.failure_kind or ("intervention" if status.intervention
-                                                                     else "failure"))
-            obs = next_obs
-            if next_obs.done:
-                summary.ended_by = "backend"
-                break
-            if failed and on_failure == "stop":
-                summary.ended_by = "failure"
-                break
-            if failed and on_failure == "reset" and not status.intervention:   # a person already took over
-                obs = backend.intervene()
+            decision = driver.act(run.observation)
+            done = run.advance(decision, (time.perf_counter() - t0) * 1000.0)
     finally:
-        summary.wall_seconds = time.perf_counter() - start
-        for o in observers:
-            o.episode_end(summary)
-    return summary
+        run.finish()
+    return run.summary

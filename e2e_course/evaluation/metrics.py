@@ -8,15 +8,18 @@ one run gives both the time to the first failure and the autonomy over the whole
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..drive.loop import EpisodeSummary, Observer, run_episode
+from ..drive.lockstep import run_lockstep
+from ..drive.loop import EpisodeRules, EpisodeSummary, Observer
 from ..drive.video import overlay
 from ..files import atomic_write_bytes
 from ..presets import EVAL_SEED_BASE, INTERVENTION_COST_S
@@ -34,6 +37,9 @@ class TraceObserver(Observer):
 
     def episode_start(self, summary, obs) -> None:
         self.rows = []
+
+    def lane(self) -> TraceObserver:
+        return TraceObserver()
 
     def step(self, obs, decision, next_obs) -> None:
         s = next_obs.status
@@ -141,7 +147,6 @@ class FailureGallery(Observer):
 
     def __init__(self, out, name: str, fps: float, seconds: float = 2.0, frames: int = 6, limit: int = 12,
                  saliency=None):
-        from collections import deque
         self.out, self.name, self.frames, self.limit, self.saliency = Path(out), name, frames, limit, saliency
         self.recent = deque(maxlen=max(1, int(round(seconds * fps))))
         self.saved: list[dict] = []
@@ -150,6 +155,12 @@ class FailureGallery(Observer):
     def episode_start(self, summary, obs) -> None:
         self.recent.clear()
         self.seed = summary.seed
+
+    def lane(self) -> FailureGallery:
+        """A gallery for another episode driven at the same time, saving into the same list and limit."""
+        twin = copy.copy(self)
+        twin.recent, twin.seed = deque(maxlen=self.recent.maxlen), None
+        return twin
 
     def step(self, obs, decision, next_obs) -> None:
         self.recent.append((obs.frame, decision.controls))
@@ -198,23 +209,36 @@ def held_out_seeds(n: int, seed: int = EVAL_SEED_BASE) -> list[int]:
 def evaluate(driver, backend, episodes: int = 10, seed: int = EVAL_SEED_BASE, duration: float = 60.0,
              observers=(), progress: bool = True, keep_traces: bool = False, desc: str | None = None) -> dict:
     """Drive ``episodes`` episodes on seeds ``seed, seed+1, ...`` and return :func:`aggregate`'s dict
-    (plus ``traces`` per episode when ``keep_traces``)."""
-    trace = TraceObserver()
-    rows, traces = [], []
-    bar = tqdm(held_out_seeds(episodes, seed), desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
+    (plus ``traces`` per episode when ``keep_traces``). ``backend`` may be a list of backends: as many
+    episodes are then driven side by side (:func:`~e2e_course.drive.lockstep.run_lockstep`)."""
+    backends = list(backend) if isinstance(backend, (list, tuple)) else [backend]
+    bar = tqdm(total=episodes, desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
                unit="episode", disable=not progress)
-    for k, s in enumerate(bar):
-        summary = run_episode(backend, driver, [trace, *observers], seed=s, episode=k, duration=duration,
-                              on_failure="reset")
-        arrays = trace.arrays()
-        rows.append(episode_metrics(summary, arrays))
-        if keep_traces:
-            traces.append(arrays)
-        bar.set_postfix(ttf=f"{rows[-1].time_to_failure_s:.0f}s", failures=summary.failures)
-    result = aggregate(rows)
+
+    def shown(row, summary, arrays):
+        bar.set_postfix(ttf=f"{row.time_to_failure_s:.0f}s", failures=summary.failures)
+        bar.update(1)
+    scored = score_episodes(driver, backends, held_out_seeds(episodes, seed), duration, observers, shown)
+    bar.close()
+    result = aggregate([row for row, _ in scored])
     if keep_traces:
-        result["traces"] = traces
+        result["traces"] = [arrays for _, arrays in scored]
     return result
+
+
+def score_episodes(driver, backends: list, seeds: list, duration: float, observers=(), on_scored=None) -> list:
+    """(EpisodeMetrics, traces) of one episode per seed, ``len(backends)`` driven side by side, with
+    failures reset as an intervention; ``on_scored(row, summary, traces)`` as each one ends."""
+    scored = [None] * len(seeds)
+
+    def ended(run):
+        arrays = run.observers[0].arrays()
+        scored[run.summary.episode] = (episode_metrics(run.summary, arrays), arrays)
+        if on_scored is not None:
+            on_scored(scored[run.summary.episode][0], run.summary, arrays)
+    run_lockstep(backends, driver, seeds, EpisodeRules(duration=duration, on_failure="reset"),
+                 [TraceObserver(), *observers], on_end=ended)
+    return scored
 
 
 def load_scenario_config(text_or_path, option: str = "--scenario-config") -> dict:

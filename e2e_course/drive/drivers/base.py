@@ -29,9 +29,16 @@ class DriverOutput:
 
 
 class Driver:
-    """Base class: override :meth:`act`; :meth:`reset` is called at every episode start."""
+    """Base class: override :meth:`act`; :meth:`reset` is called at every episode start.
+
+    ``shares_episodes``: one instance can drive several episodes at once (it keeps nothing from
+    step to step), so the lockstep runner asks it for all of them in one :meth:`act_batch` call;
+    a driver with per-step state (the expert's segments, DAgger's draws) gets a copy per episode
+    driven side by side (notebook 04).
+    """
 
     name = "driver"
+    shares_episodes = False
 
     def reset(self, seed: int | None = None, backend=None) -> None:
         pass
@@ -39,12 +46,18 @@ class Driver:
     def act(self, obs: Observation) -> DriverOutput:
         raise NotImplementedError
 
+    def act_batch(self, observations: list[Observation]) -> list[DriverOutput]:
+        """One decision per observation, each from another episode; override it with a batched
+        version (a model's one forward for all)."""
+        return [self.act(o) for o in observations]
+
 
 class ConstantDriver(Driver):
     """Always the same controls: the evaluation baseline that shows what "no skill" scores.
     The default throttle (23) holds about 25 m/s on the highway backend, like the expert."""
 
     name = "constant"
+    shares_episodes = True
 
     def __init__(self, steering: float = 0.0, throttle: float = CONSTANT_THROTTLE):
         self.controls = Controls(steering, throttle)

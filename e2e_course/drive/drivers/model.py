@@ -26,6 +26,7 @@ class ModelMismatchError(CourseError, ValueError):
 
 class ModelDriver(Driver):
     name = "model"
+    shares_episodes = True         # reset only checks the backend; a step keeps nothing for the next
 
     def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
                  model=None, meta=None, cpu_threads: int | None = None):
@@ -80,18 +81,26 @@ class ModelDriver(Driver):
         throttle = min(throttle_norm * THROTTLE_MAX, self.throttle_cap * THROTTLE_MAX)
         return DriverOutput(Controls.clipped(steering, throttle), strategy="model")
 
-    @torch.inference_mode()
     def predict(self, frame: np.ndarray) -> tuple[float, float]:
-        x = preprocess(frame, self.config)[None].to(self.device)
+        steering, throttle = self.predict_batch([frame])[0]
+        return float(steering), float(throttle)
+
+    @torch.inference_mode()
+    def predict_batch(self, frames) -> np.ndarray:
+        """Normalised [steering, throttle] of each frame, (K, 2), from one forward of the K frames."""
+        x = torch.stack([preprocess(f, self.config) for f in frames]).to(self.device)
         threads = torch.get_num_threads()
         if self.device.type == "cpu" and self.cpu_threads:
             torch.set_num_threads(self.cpu_threads)
         try:
-            y = self.model(x)[0].float().cpu().numpy()
+            return self.model(x).float().cpu().numpy()
         finally:
             torch.set_num_threads(threads)
-        return float(y[0]), float(y[1])
 
     def act(self, obs) -> DriverOutput:
-        self.last_raw = self.predict(obs.frame)
-        return self.controls_from_prediction(*self.last_raw)
+        return self.act_batch([obs])[0]
+
+    def act_batch(self, observations) -> list[DriverOutput]:
+        raw = self.predict_batch([o.frame for o in observations])
+        self.last_raw = (float(raw[-1, 0]), float(raw[-1, 1]))
+        return [self.controls_from_prediction(float(s), float(t)) for s, t in raw]
