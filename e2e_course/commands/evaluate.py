@@ -23,6 +23,9 @@ def add_arguments(p) -> None:
     add_inference(p)
     add_constant_throttle(p)
     p.add_argument("--workers", type=int, default=1, help="with --suite: worker processes (default 1)")
+    p.add_argument("--batch", type=int, default=None, metavar="K",
+                   help="episodes each worker drives side by side, one batched forward for all K each step "
+                        "(default: chosen from the model's measured cost, at most 8)")
     p.add_argument("--device", default=None, help="for the model: auto (default), cpu, cuda")
     p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
     add_progress(p)
@@ -36,8 +39,10 @@ def make_driver(args):
 def driver_spec(args) -> dict:
     from ..evaluation.benchmark import CONSTANT, EXPERT, model_spec
     if args.checkpoint:
-        return model_spec(args.checkpoint, args.gain, args.throttle_cap)
-    return EXPERT if args.driver == "expert" else {**CONSTANT, "throttle": args.constant_throttle}
+        spec = model_spec(args.checkpoint, args.gain, args.throttle_cap)
+    else:
+        spec = EXPERT if args.driver == "expert" else {**CONSTANT, "throttle": args.constant_throttle}
+    return {**spec, "batch": args.batch} if args.batch is not None else spec
 
 
 def summary_line(name: str, m: dict) -> str:
@@ -54,6 +59,9 @@ def run(args) -> int:
     from ..evaluation.metrics import finite_json
     from ..files import atomic_write_json
     from ..presets import get_preset
+    from ..drive.lockstep import check_count
+    check_count(args.batch, "--batch")
+    check_count(args.workers, "--workers")
     preset = get_preset(args.preset, eval_episodes=args.episodes, eval_seconds=args.duration)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -80,14 +88,22 @@ def run_scenario(args, preset) -> dict:
     import json
 
     from ..drive.backends import make_backend
+    from ..drive.lockstep import auto_batch
     from ..evaluation.metrics import evaluate, load_scenario_config
     scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
     duration = scenario.pop("duration", None) if not args.duration else None
     duration = args.duration or duration or preset.eval_seconds
     driver = make_driver(args)
-    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
-    metrics = evaluate(driver, backend, episodes=preset.eval_episodes, seed=args.seed, duration=duration,
-                       progress=not args.no_progress)
+    backends = [make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)]
+    batch = args.batch or auto_batch(driver, backends[0].frame_shape, preset.eval_episodes)
+    backends += [make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
+                 for _ in range(min(batch, preset.eval_episodes) - 1)]
+    try:
+        metrics = evaluate(driver, backends, episodes=preset.eval_episodes, seed=args.seed, duration=duration,
+                           progress=not args.no_progress)
+    finally:
+        for backend in backends:
+            backend.close()
     name = _name(args)
     print(summary_line(name, metrics))
     level = "scenario " + json.dumps(scenario, sort_keys=True)

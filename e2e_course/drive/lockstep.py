@@ -20,7 +20,7 @@ from .backends.base import DrivingStatus, Observation
 from .drivers.base import Driver
 from .loop import EpisodeRules, EpisodeRun
 
-BATCH_SIZES = (1, 2, 4, 8, 16)
+BATCH_SIZES = (1, 2, 4, 8, 16, 32)
 
 
 class BatchError(CourseError, ValueError):
@@ -41,15 +41,16 @@ def has_batched_decisions(driver: Driver) -> bool:
 
 
 def auto_batch(driver: Driver, frame_shape, episodes: int, limit: int = LOCKSTEP_MAX_BATCH) -> int:
-    """How many episodes to drive side by side: the smallest K of 1, 2, 4, 8 after which doubling the
-    batch no longer cuts the measured decision time per frame by more than ``LOCKSTEP_MIN_GAIN``
-    (10 %), capped at ``limit`` (8) and at ``episodes``; 1 for a driver without batched decisions."""
+    """How many episodes to drive side by side: the smallest K of 1, 2, 4, 8 after which the next size
+    no longer cuts the measured decision time per frame by more than ``LOCKSTEP_MIN_GAIN`` (10 %),
+    capped at ``limit`` (8) and at ``episodes`` (the cap itself is the last size tried); 1 for a
+    driver without batched decisions."""
     cap = max(1, min(limit, episodes))
     if not has_batched_decisions(driver) or cap == 1:
         return 1
     blank = Observation(np.zeros(tuple(frame_shape), np.uint8), DrivingStatus())
     best, best_ms = 1, per_frame_ms(driver, blank, 1)
-    for k in (k for k in BATCH_SIZES[1:] if k <= cap):
+    for k in [k for k in BATCH_SIZES[1:] if k < cap] + [cap]:
         ms = per_frame_ms(driver, blank, k)
         if ms > best_ms * (1 - LOCKSTEP_MIN_GAIN):
             break

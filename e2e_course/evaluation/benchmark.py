@@ -10,24 +10,32 @@ result as ``eval/<level>/<driver>.json`` so a run that is stopped resumes.
 from __future__ import annotations
 
 import json
+import math
+import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..drive.backends import make_backend
 from ..drive.drivers import ConstantDriver
 from ..drive.drivers.expert import ExpertDriver
+from ..drive.lockstep import auto_batch, check_count
 from ..errors import CourseError
 from ..explain.maps import Explainer
 from ..files import atomic_write_json
 from ..presets import CONSTANT_THROTTLE, EVAL_SEED_BASE, STEERING_GAIN, THROTTLE_CAP, get_preset
 from ..sim.road import check_scenario
-from .metrics import FailureGallery, evaluate, finite_json
+from .metrics import EpisodeMetrics, FailureGallery, aggregate, finite_json, score_episodes
 
 
 class LevelError(CourseError, ValueError):
     """An unknown level or suite name."""
+
+
+class WorkerDiedError(CourseError, RuntimeError):
+    """A worker process of the suite ended without a result (killed, out of memory)."""
 
 
 @dataclass(frozen=True)
@@ -76,8 +84,10 @@ def level_seeds(name: str, episodes: int) -> list[int]:
 
 
 # -- drivers described as data, so worker processes can build them ----------------------------------
-def model_spec(checkpoint, gain: float = STEERING_GAIN, cap: float = THROTTLE_CAP) -> dict:
-    return {"kind": "model", "checkpoint": str(checkpoint), "gain": gain, "cap": cap}
+def model_spec(checkpoint, gain: float = STEERING_GAIN, cap: float = THROTTLE_CAP, batch: int | None = None) -> dict:
+    """``batch``: episodes driven side by side (None: :func:`~e2e_course.drive.lockstep.auto_batch`)."""
+    spec = {"kind": "model", "checkpoint": str(checkpoint), "gain": gain, "cap": cap}
+    return {**spec, "batch": check_count(batch, "batch")} if batch is not None else spec
 
 
 EXPERT = {"kind": "expert"}
@@ -99,24 +109,66 @@ def make_driver(spec: dict, threads: int | None = None):
 
 # -- one (driver, level) job ------------------------------------------------------------------------
 def run_job(job: dict) -> dict:
-    """Drive one driver on one level's seeds; returns the metrics (and saves its failure gallery)."""
-    import numpy as np
+    """Drive one driver on one level's seeds, ``job["batch"]`` (or its spec's) episodes side by side (None: chosen
+    by :func:`~e2e_course.drive.lockstep.auto_batch`); returns the metrics (and saves its failure
+    gallery). With ``job["episodes"]`` (a folder) each episode is written there as it ends, and a
+    job that runs again drives only the seeds not written yet."""
     import torch
 
     if job.get("threads"):
         torch.set_num_threads(job["threads"])
-    backend = make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
-    driver = make_driver(job["spec"], job.get("threads"))
-    gallery = FailureGallery(job["gallery"], job["driver"], backend.fps, saliency=gallery_saliency(job, driver)) \
-        if job.get("gallery") else None
     t0 = time.perf_counter()
-    m = evaluate(driver, backend, episodes=len(job["seeds"]), seed=job["seeds"][0], duration=job["duration"],
-                 observers=[gallery] if gallery else [], progress=False, keep_traces=True)
-    backend.close()
-    m["first_trace"] = {k: np.asarray(v).tolist() for k, v in m.pop("traces")[0].items()}
-    m["gallery"] = gallery.saved if gallery else []
-    m["wall_seconds"] = time.perf_counter() - t0
+    kept = load_episodes(job)
+    todo = [s for s in job["seeds"] if s not in kept]
+    backends = [make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))]
+    driver = make_driver(job["spec"], job.get("threads"))
+    gallery = FailureGallery(job["gallery"], job["driver"], backends[0].fps, saliency=gallery_saliency(job, driver)) \
+        if job.get("gallery") else None
+    batch = job.get("batch") or job["spec"].get("batch") or auto_batch(driver, backends[0].frame_shape, len(todo))
+    backends += [make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
+                 for _ in range(min(batch, len(todo)) - 1)]
+
+    def ended(row, summary, arrays):
+        kept[row.seed] = episode_record(job, row, arrays, gallery)
+    try:
+        score_episodes(driver, backends, todo, job["duration"], [gallery] if gallery else [], ended)
+    finally:
+        for backend in backends:
+            backend.close()
+    records = [kept[s] for s in job["seeds"]]
+    m = aggregate([EpisodeMetrics(**r["metrics"]) for r in records])
+    m["first_trace"] = records[0]["trace"]
+    m["gallery"] = [g for r in records for g in r["gallery"]]
+    m["batch"], m["wall_seconds"] = batch, time.perf_counter() - t0
     return m
+
+
+def episode_record(job: dict, row: EpisodeMetrics, arrays: dict, gallery) -> dict:
+    """One episode's result as the job keeps it (written under ``job["episodes"]`` if given)."""
+    record = {"settings": job.get("settings"), "metrics": asdict(row),
+              "gallery": [g for g in (gallery.saved if gallery else []) if g["seed"] == row.seed],
+              "trace": {k: v.tolist() for k, v in arrays.items()} if row.seed == job["seeds"][0] else None}
+    if job.get("episodes"):
+        path = Path(job["episodes"]) / f"{row.seed}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(path, finite_json(record))
+    return record
+
+
+def load_episodes(job: dict) -> dict:
+    """{seed: record} of the job's episodes written earlier with the same settings."""
+    folder = Path(job["episodes"]) if job.get("episodes") else None
+    kept = {}
+    for seed in job["seeds"] if folder is not None and folder.is_dir() else ():
+        path = folder / f"{seed}.json"
+        try:
+            record = json.loads(path.read_text()) if path.is_file() else None
+        except json.JSONDecodeError:
+            record = None
+        if record is not None and record.get("settings") == json.loads(json.dumps(job.get("settings"))):
+            record["metrics"] = {k: math.nan if v is None else v for k, v in record["metrics"].items()}
+            kept[seed] = record
+    return kept
 
 
 def gallery_saliency(job: dict, driver):
@@ -129,7 +181,7 @@ def gallery_saliency(job: dict, driver):
 
 def job_settings(level: str, preset, view: str, spec: dict) -> dict:
     """What a result depends on; a model is named by its checkpoint's content, not its path."""
-    driver = dict(spec)
+    driver = {k: v for k, v in spec.items() if k != "batch"}       # how many side by side: same results
     if "checkpoint" in driver:
         from ..files import file_sha256
         driver["checkpoint"] = "sha256:" + file_sha256(driver["checkpoint"])[:16]
@@ -147,6 +199,7 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
     from tqdm.auto import tqdm
 
     preset, names = get_preset(preset), level_names(levels)
+    check_count(workers, "workers")
     out = Path(out) if out is not None else None
     results = {n: {"settings": {k: v for k, v in job_settings(n, preset, view, EXPERT).items() if k != "driver"},
                    "drivers": {}} for n in names}
@@ -161,7 +214,8 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
                 continue
             jobs.append({"driver": name, "spec": spec, "level": level, "scenario": settings["scenario"],
                          "view": view, "seeds": settings["seeds"], "duration": preset.eval_seconds,
-                         "gallery": str(out / "gallery" / level) if out else None,
+                         "gallery": str(out / "gallery" / level) if out else None, "batch": spec.get("batch"),
+                         "episodes": str(path.with_suffix(".episodes")) if path else None,
                          "threads": 1 if workers > 1 else None, "settings": settings, "path": path})
     if log and len(jobs) < len(names) * len(drivers):
         log(f"      {len(names) * len(drivers) - len(jobs)} (driver, level) results evaluated earlier, kept")
@@ -171,6 +225,7 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
         if job["path"] is not None:
             job["path"].parent.mkdir(parents=True, exist_ok=True)
             atomic_write_json(job["path"], finite_json(metrics))
+            shutil.rmtree(job["episodes"], ignore_errors=True)      # now kept in the job's result
         results[job["level"]]["drivers"][job["driver"]] = metrics
         bar.set_postfix(level=job["level"], driver=job["driver"])
         bar.update(1)
@@ -182,20 +237,38 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
 
 
 def _run_all(jobs: list, workers: int):
-    """(job, metrics) as each job finishes, in worker processes when ``workers > 1``."""
+    """(job, metrics) as each job finishes, in worker processes when ``workers > 1``; a worker that
+    dies is reported once the others are done, with the seed each unfinished job was on."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield job, run_job(_portable(job))
         return
     import multiprocessing
+    broken = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_job, _portable(job)): job for job in jobs}
         for f in as_completed(futures):
-            yield futures[f], f.result()
+            try:
+                metrics = f.result()
+            except BrokenProcessPool:
+                broken.append(futures[f])
+                continue
+            yield futures[f], metrics
+    if broken:
+        raise WorkerDiedError("a benchmark worker died; run again to resume from the episodes written: "
+                              + "; ".join(unfinished(job) for job in broken))
+
+
+def unfinished(job: dict) -> str:
+    """``(driver, level) at seed S (n of N episodes written)``: the first seed not written was being driven."""
+    kept = load_episodes(_portable(job))
+    todo = [s for s in job["seeds"] if s not in kept]
+    return f"({job['driver']}, {job['level']}) at seed {todo[0] if todo else '-'} " \
+           f"({len(kept)} of {len(job['seeds'])} episodes written)"
 
 
 def _portable(job: dict) -> dict:
-    return {k: v for k, v in job.items() if k not in ("path", "settings")}
+    return {k: v for k, v in job.items() if k != "path"}
 
 
 def _load_done(path, settings: dict):
