@@ -98,7 +98,8 @@ class ModelDriver(Driver):
             torch.set_num_threads(threads)
 
     def act(self, obs) -> DriverOutput:
-        return self.act_batch([obs])[0]
+        self.last_raw = self.predict(obs.frame)
+        return self.controls_from_prediction(*self.last_raw)
 
     def act_batch(self, observations) -> list[DriverOutput]:
         raw = self.predict_batch([o.frame for o in observations])
