@@ -4,6 +4,9 @@ notebook 04 evaluates with it, notebook 05 drives GTA V with it).
 Each step the driver sees an observation, decides, the backend executes, and every
 observer is told ``(obs, decision, next_obs)``. Recording, metrics, progress bars and
 video are observers; nothing else differs between collecting data and testing a model.
+One episode's stepping is an :class:`EpisodeRun`: :func:`run_episode` drives one, and
+:func:`~e2e_course.drive.lockstep.run_lockstep` drives several side by side with one batched
+decision per step (the benchmark and ``evaluate``).
 """
 from __future__ import annotations
 
