@@ -19,17 +19,13 @@ STEERING_GAIN = 1.5            # the model's steering is multiplied by this when
 THROTTLE_CAP = 0.6             # ... and its throttle capped at this fraction of full (36 of 60)
 DEFAULT_MIX = {"lane_center": 45.0, "recovery": 20.0, "braking": 35.0}   # percent of frames
 INTERVENTION_COST_S = 6.0      # NVIDIA's autonomy metric: each intervention costs 6 s
-EVAL_SEED_BASE = 10_000        # collection uses seeds 0, 1, ...; evaluation never does
-TAKEOVER_SEED_BASE = 20_000    # seeds of drives whose takeovers are recorded (apart from both)
 CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 25 m/s
 DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.sim.views)
 
-# -- the road and traffic the expert records in: collection cycles a preset's conditions per episode --
-CONDITIONS = {
-    "course": {},                                        # the preset's traffic on the curved course
-    "dense traffic": {"vehicles_count": 30, "traffic_speed": [14.0, 22.0], "cut_in_rate": 4.0},
-    "tight curves": {"curve_radius_scale": 0.5, "s_bends": True},
-}
+# The road and traffic the expert records in, by name: collection cycles a preset's conditions per
+# episode. Their settings (and the benchmark's levels) are in e2e_course.sim.scenarios.
+COURSE_ONLY = ("course",)
+EVERY_CONDITION = ("course", "dense traffic", "tight curves")
 
 ENV_VAR = "E2E_COURSE_PRESET"
 DEFAULT_PRESET = "laptop"
@@ -51,7 +47,7 @@ class Preset:
     side_cameras_m: float | None = None   # NVIDIA's side cameras this far left and right (frames count
                                           # towards collect_frames); None, every preset: the centre camera
                                           # only, as the paper had (bench/side_cameras.py: no gain overall)
-    collect_conditions: tuple = ("course",)   # CONDITIONS cycled per collection episode (notebook 01)
+    collect_conditions: tuple = COURSE_ONLY   # scenario names cycled per collection episode (notebook 01)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -67,17 +63,16 @@ class Preset:
         return self.collect_frames // self.cameras
 
 
-ALL_CONDITIONS = tuple(CONDITIONS)
 PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=600, episode_seconds=20, train_frames=500, val_frames=100,
                     epochs=2, batch_size=64, patience=2, eval_episodes=6, eval_seconds=10,
                     vehicles_count=12),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
-                     eval_seconds=90, vehicles_count=20, collect_conditions=ALL_CONDITIONS),
+                     eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION),
     "paper": Preset("paper", collect_frames=85_000, episode_seconds=120, train_frames=70_000,
                     val_frames=15_000, epochs=20, batch_size=128, patience=4, eval_episodes=10,
-                    eval_seconds=300, vehicles_count=20, collect_conditions=ALL_CONDITIONS),
+                    eval_seconds=300, vehicles_count=20, collect_conditions=EVERY_CONDITION),
 }
 
 

@@ -1,41 +1,33 @@
 """The benchmark's levels are drivable and separate drivers; suites resume; unknown names are listed."""
+import json
 from dataclasses import replace
 
 import pytest
 
-from e2e_course import presets
-from e2e_course.evaluation.benchmark import (
-    CONSTANT,
-    EXPERT,
-    LEVELS,
-    LevelError,
-    level_names,
-    level_scenario,
-    level_seeds,
-    levels_table,
-    run_job,
-    run_suite,
-)
+from e2e_course.evaluation.benchmark import CONSTANT, EXPERT, run_job, run_suite
+from e2e_course.evaluation.metrics import EvalConfig
+from e2e_course.evaluation.stats import intervals_of
+from e2e_course.sim.scenarios import LEVELS, LevelError, level_names, level_scenario, levels_table
 
-SHORT = replace(presets.PRESETS["quick"], eval_episodes=2, eval_seconds=20, vehicles_count=20)
+SHORT = EvalConfig.from_preset("quick", episodes=2, seconds=20, vehicles_count=20, progress=False)
 
 
-def job(level, spec, preset=SHORT):
-    return {"driver": spec["kind"], "spec": spec, "level": level, "scenario": level_scenario(level, preset),
-            "view": "dashcam", "seeds": level_seeds(level, preset.eval_episodes), "duration": preset.eval_seconds,
-            "frames": False}
+def job(level, spec, config=SHORT):
+    return {"driver": spec["kind"], "spec": spec, "level": level, "config": config,
+            "scenario": level_scenario(level, config.vehicles_count, config.seconds),
+            "view": config.view, "seeds": LEVELS[level].seeds(config.episodes), "frames": False}
 
 
 @pytest.mark.parametrize("level", list(LEVELS))
 def test_every_level_is_drivable_by_the_expert_and_failed_by_the_constant_driver(level):
     expert = run_job(job(level, EXPERT))
     assert expert["autonomy_percent"] >= 99.0, (level, expert["failure_kinds"])
-    constant = run_job(job(level, CONSTANT, replace(SHORT, eval_episodes=1)))
+    constant = run_job(job(level, CONSTANT, replace(SHORT, episodes=1)))
     assert constant["autonomy_percent"] < 50.0 and constant["median_time_to_failure_s"] < 12.0
 
 
 def test_levels_have_their_own_held_out_seeds_and_a_table():
-    seeds = [set(level_seeds(n, 10)) for n in LEVELS]
+    seeds = [set(LEVELS[n].seeds(10)) for n in LEVELS]
     assert all(not (a & b) for i, a in enumerate(seeds) for b in seeds[i + 1:])
     assert min(min(s) for s in seeds) >= 10_000
     table = levels_table()
@@ -49,14 +41,43 @@ def test_unknown_level_lists_the_known_ones():
 
 
 def test_a_suite_keeps_its_results_and_resumes(tmp_path):
-    tiny = replace(SHORT, eval_episodes=2, eval_seconds=3, vehicles_count=4)
+    tiny = replace(SHORT, episodes=2, seconds=3, vehicles_count=4, levels="cruise,unseen")
     logs = []
-    first = run_suite({"constant": CONSTANT}, "cruise,unseen", tiny, tmp_path, progress=False, log=logs.append)
+    first = run_suite({"constant": CONSTANT}, tiny, tmp_path, log=logs.append)
     assert set(first["levels"]) == {"cruise", "unseen"}
     m = first["levels"]["unseen"]["drivers"]["constant"]
-    assert m["episodes"] == 2 and [e["seed"] for e in m["per_episode"]] == level_seeds("unseen", 2)
+    assert m["episodes"] == 2 and [e["seed"] for e in m["per_episode"]] == LEVELS["unseen"].seeds(2)
     assert (tmp_path / "eval" / "unseen" / "constant.json").is_file() and m["gallery"]
     assert (tmp_path / "gallery" / "unseen" / m["gallery"][0]["image"]).read_bytes()[:4] == b"\x89PNG"
-    again = run_suite({"constant": CONSTANT}, "cruise,unseen", tiny, tmp_path, progress=False, log=logs.append)
+    again = run_suite({"constant": CONSTANT}, tiny, tmp_path, log=logs.append)
     assert any("2 (driver, level) results evaluated earlier" in line for line in logs)
     assert again["levels"]["unseen"]["drivers"]["constant"]["per_episode"] == m["per_episode"]
+
+
+def test_each_result_file_states_its_intervals_and_older_files_are_redone(tmp_path):
+    tiny = replace(SHORT, episodes=2, seconds=3, vehicles_count=4, levels="cruise")
+    run_suite({"constant": CONSTANT}, tiny, tmp_path, log=None)
+    path = tmp_path / "eval" / "cruise" / "constant.json"
+    saved = json.loads(path.read_text())
+    assert saved["bootstrap"]["method"] == "BCa" and saved["bootstrap"]["resamples"] == 9999
+    stated = intervals_of(saved)
+    assert stated["median_time_to_failure_s"].estimate == pytest.approx(saved["median_time_to_failure_s"])
+    assert stated["autonomy_percent"].low <= saved["autonomy_percent"] <= stated["autonomy_percent"].high
+    older = {k: v for k, v in saved.items() if k not in ("intervals", "bootstrap")}
+    older["settings"] = {k: v for k, v in saved["settings"].items() if k != "results_format"}
+    path.write_text(json.dumps(older))
+    logs = []
+    again = run_suite({"constant": CONSTANT}, tiny, tmp_path, log=logs.append)
+    assert not logs and "intervals" in json.loads(path.read_text())       # an older result is evaluated again
+    assert again["levels"]["cruise"]["drivers"]["constant"]["per_episode"] == saved["per_episode"]
+
+
+def test_scenarios_are_one_table_of_named_overrides():
+    from e2e_course.presets import PRESETS
+    from e2e_course.sim.scenarios import CONDITIONS, SCENARIOS, check_scenario
+    assert set(SCENARIOS) == set(CONDITIONS) | set(LEVELS) and not set(CONDITIONS) & set(LEVELS)
+    assert {s.purpose for s in CONDITIONS.values()} == {"collect"} and all(s.seed_base == 0 for s in CONDITIONS.values())
+    for s in SCENARIOS.values():
+        assert check_scenario(dict(s), where=s.name) == dict(s) and s.doc
+    assert {**LEVELS["curves"]} == {"curve_radius_scale": 0.5, "s_bends": True} == dict(CONDITIONS["tight curves"])
+    assert all(set(p.collect_conditions) <= set(CONDITIONS) for p in PRESETS.values())

@@ -37,9 +37,9 @@ def test_compare_refuses_other_levels_or_seeds(tmp_path, capsys):
 
 def test_compare_reads_a_run_folders_one_driver_results(tmp_path, capsys):
     from e2e_course.evaluation.benchmark import CONSTANT, EXPERT, run_suite
-    from e2e_course.presets import get_preset
-    p = get_preset("quick", eval_episodes=3, eval_seconds=3)
-    run_suite({"expert": EXPERT, "constant": CONSTANT}, "cruise", p, tmp_path, progress=False, log=None)
+    from e2e_course.evaluation.metrics import EvalConfig
+    config = EvalConfig.from_preset("quick", episodes=3, seconds=3, levels="cruise", progress=False)
+    run_suite({"expert": EXPERT, "constant": CONSTANT}, config, tmp_path, log=None)
     expert, constant = tmp_path / "eval" / "cruise" / "expert.json", tmp_path / "eval" / "cruise" / "constant.json"
     capsys.readouterr()
     assert main(["compare", str(constant), str(expert)]) == 0

@@ -6,7 +6,8 @@ import pytest
 from e2e_course.cli import main
 from e2e_course.record.collect import ConditionBackends, check_conditions, collect
 from e2e_course.data.dataset import DatasetError
-from e2e_course.presets import CONDITIONS, get_preset
+from e2e_course.presets import get_preset
+from e2e_course.sim.scenarios import CONDITIONS
 
 
 def _episodes(out):

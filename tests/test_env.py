@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import e2e_course  # noqa: F401  (registers the env)
 from e2e_course.sim.env import ENV_ID, CourseEnv, lane_coordinates, pedal_acceleration
-from e2e_course.sim.road import ScenarioError
+from e2e_course.sim.scenarios import ScenarioError
 
 
 def test_registered_on_import_without_importing_highway_env_or_torch():

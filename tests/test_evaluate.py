@@ -11,16 +11,16 @@ from e2e_course.controls import FULL_BRAKE, Controls
 from e2e_course.drive.drivers.model import ModelDriver, ModelMismatchError
 from e2e_course.evaluation.metrics import (
     METRIC_KEYS,
+    EvalConfig,
     aggregate,
-    autonomy_percent,
     episode_metrics,
     load_scenario_config,
     propose_mix,
 )
-from e2e_course.drive.loop import EpisodeSummary, run_episode
+from e2e_course.drive.loop import EpisodeSummary, autonomy_percent, run_episode
 from e2e_course.learn.models import PilotNet
 from e2e_course.data.preprocess import PreprocessConfig, default_config
-from e2e_course.sim.road import ScenarioError
+from e2e_course.sim.scenarios import EVAL_SEED_BASE, ScenarioError
 
 
 def make_checkpoint(path, config=None, **extra):
@@ -52,7 +52,7 @@ def test_aggregate_over_episodes():
     a = aggregate([episode_metrics(clean, trace([0.1], [25])), episode_metrics(bad, trace([0.3], [25]))])
     assert set(METRIC_KEYS) <= set(a)
     assert a["mean_time_to_failure_s"] == pytest.approx(47.5) and a["median_time_to_failure_s"] == pytest.approx(47.5)
-    assert a["autonomy_percent"] == pytest.approx(90.0)       # 3 interventions x 6 s over 180 s
+    assert a["autonomy_percent"] == pytest.approx(90.0)       # 3 failures x 6 s over 180 s
     assert a["collisions"] == 3 and a["episodes_without_failure"] == 1
     assert a["mean_abs_lateral_offset_m"] == pytest.approx(0.2) and a["model_latency_ms_p50"] == 2.0
     assert autonomy_percent(100, 60) == 0.0
@@ -133,5 +133,19 @@ def test_evaluate_command_writes_the_json_schema(tmp_path, capsys):
     m = json.loads(out.read_text())["drivers"]["constant"]
     assert set(METRIC_KEYS) <= set(m) and m["episodes"] == 2 and len(m["per_episode"]) == 2
     assert m["per_episode"][0]["seed"] == 10_000
+    assert m["bootstrap"] == {"method": "BCa", "confidence": 0.95, "resamples": 9999, "seed": 0, "over": "episodes"}
+    for key in ("mean_time_to_failure_s", "median_time_to_failure_s", "autonomy_percent"):
+        iv = m["intervals"][key]
+        assert iv["low"] <= iv["estimate"] <= iv["high"] and iv["n"] == 2 and iv["confidence"] == 0.95
+    assert m["intervals"]["mean_time_to_failure_s"]["estimate"] == pytest.approx(m["mean_time_to_failure_s"])
+    assert m["intervals"]["autonomy_percent"]["estimate"] == pytest.approx(m["autonomy_percent"])
     assert main(["evaluate", "--driver", "expert", "--json", str(out), "--scenario-config", '{"lanez": 1}']) == 2
     assert "unknown setting" in capsys.readouterr().err
+
+
+def test_the_eval_config_comes_from_the_preset_with_overrides():
+    c = EvalConfig.from_preset("quick", episodes=3, seconds=None, workers=2)
+    assert (c.preset, c.episodes, c.seconds, c.vehicles_count, c.workers) == ("quick", 3, 10, 12, 2)
+    assert c.seeds == [EVAL_SEED_BASE, EVAL_SEED_BASE + 1, EVAL_SEED_BASE + 2]
+    with pytest.raises(AttributeError):
+        c.episodes = 4

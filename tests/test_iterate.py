@@ -8,7 +8,7 @@ import torch
 from e2e_course import presets
 from e2e_course.record.collect import collect
 from e2e_course.data.dataset import open_dataset
-from e2e_course.experiments.iterations import run_iterations
+from e2e_course.experiments.iterations import IterationConfig, run_iterations
 from e2e_course.learn.train import TrainConfig
 from e2e_course.learn.train_one import train_one
 
@@ -28,7 +28,8 @@ def base(tmp_path, monkeypatch):
 def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
     p, models = base
     logs = []
-    fig = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs.append)
+    config = IterationConfig(rounds=1, preset=p, levels="cruise", progress=False)
+    fig = run_iterations(tmp_path, models, config, log=logs.append)
     assert set(fig["rounds"]) == {"mix/pilotnet", "dagger/pilotnet"}
     assert all(len(v) == 2 for v in fig["rounds"].values())          # round 0 and round 1
     assert fig["notes"][0].startswith("mix round 1:")
@@ -44,8 +45,9 @@ def test_both_ways_keep_their_rounds_and_resume(base, tmp_path):
     assert hist["info"]["train_frames"] > round0["train_frames"]        # every added frame trains
     assert (root / "fig9.png").read_bytes()[:4] == b"\x89PNG" and "round 1" in (root / "report.md").read_text()
     logs2 = []
-    again = run_iterations(tmp_path, models, rounds=1, preset=p, levels="cruise", progress=False, log=logs2.append)
-    assert again["rounds"] == fig["rounds"]
+    again = run_iterations(tmp_path, models, config, log=logs2.append)
+    assert again["rounds"] == fig["rounds"] and fig["bootstrap"]["confidence"] == 0.95
+    assert set(fig["rounds"]["mix/pilotnet"][0]["ttf"]) == {"estimate", "low", "high", "confidence", "n", "unit"}
     assert sum("done earlier" in line for line in logs2) == 2          # both rounds' trainings kept
 
 
@@ -57,4 +59,4 @@ def test_a_round_recorded_with_another_mix_is_refused(base, tmp_path):
     collect(root / "round-1" / "data", frames=30, preset=p, mix="100,0,0", progress=False)
     with pytest.raises(DatasetError, match="was recorded with mix .*this round asks for"):
         mix_round(root, 1, {"lane_center": 35.0, "recovery": 30.0, "braking": 35.0}, tmp_path / "data",
-                  ["pilotnet"], p, 0, "dashcam", False, lambda m: None)
+                  ["pilotnet"], IterationConfig(preset=p, progress=False), lambda m: None)

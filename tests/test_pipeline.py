@@ -12,7 +12,7 @@ from e2e_course.cli import main
 from e2e_course.data.dataset import open_dataset
 from e2e_course.evaluation.metrics import METRIC_KEYS
 from e2e_course.learn.models import PilotNet
-from e2e_course.experiments.pipeline import run_pipeline
+from e2e_course.experiments.pipeline import PipelineConfig, run_pipeline
 from e2e_course.data.preprocess import default_config
 
 DRIVERS = ("pilotnet", "efficientnet_lite0", "vgg19", "expert", "constant")
@@ -33,8 +33,8 @@ def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path, monkeypatch)
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "no_weights_here"))
     out = tmp_path / "run"
     log1: list[str] = []
-    first = run_pipeline(out, preset=tiny_quick, allow_random_init=True, levels="cruise,lag", progress=False,
-                         log=log1.append)
+    config = PipelineConfig(preset=tiny_quick, allow_random_init=True, levels="cruise,lag", progress=False)
+    first = run_pipeline(out, config, log=log1.append)
     for name in ("report.md", "metrics.json", "loss_curves.png", "benchmark.png", "traces.png", "steering_bias.png",
                  "pilotnet/best.pt", "efficientnet_lite0/best.pt", "vgg19/best.pt", "pilotnet/pipeline_done.json",
                  "vgg19/history.json"):
@@ -57,6 +57,12 @@ def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path, monkeypatch)
     assert "VGG-19 (random filters)" in report and "quick preset" in report and "EfficientNet-Lite0 |" in report
     assert "![benchmark](benchmark.png)" in report and "| cruise | PilotNet |" in report and "[" in report
     assert any("RANDOM FILTERS" in line for line in log1)
+    from e2e_course.evaluation.stats import intervals_of
+    stated = intervals_of(on_disk["suite"]["levels"]["cruise"]["drivers"]["pilotnet"])    # metrics.json states them
+    iv = stated["autonomy_percent"]
+    assert f"{iv.estimate:.1f} [{iv.low:.1f}, {iv.high:.1f}]" in report         # the report shows what it states
+    assert main(["compare", str(out / "metrics.json"), str(out / "metrics.json"), "--driver-a", "pilotnet",
+                 "--driver-b", "expert"]) == 0
     assert first["training"]["efficientnet_lite0"]["pretrained"] is True
     frames = len(open_dataset(out / "data"))
     assert frames == 150
@@ -64,8 +70,7 @@ def test_pipeline_quick_end_to_end_and_resume(tiny_quick, tmp_path, monkeypatch)
     best = (out / "pilotnet" / "best.pt").stat().st_mtime_ns
 
     log2: list[str] = []
-    second = run_pipeline(out, preset=tiny_quick, allow_random_init=True, levels="cruise,lag", progress=False,
-                          log=log2.append)
+    second = run_pipeline(out, config, log=log2.append)
     assert any("train pilotnet: done earlier" in line for line in log2)
     assert any("train vgg19: done earlier" in line for line in log2)
     assert not any(line.startswith("[2/5] train pilotnet ->") for line in log2)

@@ -6,7 +6,9 @@ from PIL import Image
 from torch import nn
 
 from e2e_course.sim import dashcam
-from e2e_course.evaluation.benchmark import level_scenario, level_seeds, model_spec, run_job
+from e2e_course.evaluation.benchmark import model_spec, run_job
+from e2e_course.evaluation.metrics import EvalConfig
+from e2e_course.sim.scenarios import LEVELS, level_scenario
 from e2e_course.learn.checkpoint import make_meta, save_checkpoint
 from e2e_course.exercises.saliency import (
     check_braking_vehicles,
@@ -18,7 +20,6 @@ from e2e_course.exercises.saliency import (
 from e2e_course.explain.methods import ExplainError, crop_class_map, randomization_check, visual_backprop
 from e2e_course.learn.models import PilotNet
 from e2e_course.data.preprocess import default_config
-from e2e_course.presets import PRESETS
 from e2e_course.explain.maps import (
     GROUPS,
     Explainer,
@@ -159,12 +160,12 @@ def test_benchmark_gallery_with_saliency_adds_a_row_of_maps(tmp_path):
     ckpt = save_checkpoint(tmp_path / "best.pt", model, make_meta(model, CONFIG.to_dict(), "test", 1, 0.1,
                                                                   frame_shape=[88, 200, 3], backend="highway",
                                                                   view="dashcam"))
-    preset = PRESETS["quick"]
+    config = EvalConfig.from_preset("quick", seconds=4.0, progress=False)
     heights = {}
     for saliency in (None, "vbp"):
         job = {"driver": "pilotnet", "spec": model_spec(ckpt), "level": "cruise", "view": "dashcam",
-               "scenario": {**level_scenario("cruise", preset), "vehicles_count": 4},
-               "seeds": level_seeds("cruise", 1), "duration": 4.0, "gallery": str(tmp_path / str(saliency)),
+               "scenario": {**level_scenario("cruise", config.vehicles_count, config.seconds), "vehicles_count": 4},
+               "seeds": LEVELS["cruise"].seeds(1), "config": config, "gallery": str(tmp_path / str(saliency)),
                "saliency": saliency}
         m = run_job(job)
         assert m["gallery"], "the car should have left its lane"

@@ -1,11 +1,13 @@
 """``e2e-course compare A.json B.json``: the paired difference of two evaluations on the same seeds,
-with its 95 % interval, level by level (notebook 04)."""
+with its 95 % interval, level by level (notebook 04). It needs the two results files only: the
+per-episode rows and the intervals they state, no checkpoint, data or simulator."""
 from __future__ import annotations
 
 
 def add_arguments(p) -> None:
-    p.add_argument("a", metavar="A.json", help="an `e2e-course evaluate --json` file, or one driver's result in a "
-                                             "run folder (runs/PRESET/eval/LEVEL/DRIVER.json); the reference")
+    p.add_argument("a", metavar="A.json", help="an `e2e-course evaluate --json` file, a pipeline's metrics.json, or "
+                                             "one driver's result in a run folder (runs/PRESET/eval/LEVEL/DRIVER.json);"
+                                             " the reference")
     p.add_argument("b", metavar="B.json", help="another, on the same seeds and levels")
     p.add_argument("--driver-a", default=None, help="the driver in A to compare (when A holds several)")
     p.add_argument("--driver-b", default=None, help="the driver in B to compare (when B holds several)")
@@ -48,7 +50,9 @@ def _as_suite(result: dict, path) -> dict:
 
 
 def _levels(result: dict) -> dict:
-    """level -> that level's {"drivers": ...}, for a suite file or a one-scenario file."""
+    """level -> that level's {"drivers": ...}, for a suite file, a pipeline's metrics.json or a one-scenario file."""
+    if isinstance(result.get("suite"), dict):
+        result = result["suite"]
     if "levels" in result:
         return result["levels"]
     return {result.get("level", "scenario"): result}

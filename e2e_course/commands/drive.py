@@ -2,7 +2,7 @@
 (notebook 04; ``--backend gta`` and ``--record-takeovers``: notebook 05)."""
 from __future__ import annotations
 
-from ..presets import TAKEOVER_SEED_BASE
+from ..sim.scenarios import TAKEOVER_SEED_BASE
 from .common import add_inference, add_preset, add_scenario, add_view
 
 SUPERVISORS = ("expert", "keyboard", "pad")
@@ -61,7 +61,7 @@ def open_backend(args, driver, scenario: dict, person=None):
 def _drive(args, driver, backend) -> int:
     from ..evaluation.metrics import TraceObserver, episode_metrics
     from ..drive.loop import run_episode
-    from ..presets import EVAL_SEED_BASE
+    from ..sim.scenarios import EVAL_SEED_BASE
     from ..drive.video import VideoObserver, save_video
     observers = [TraceObserver()]
     saliency = saliency_overlay(args, driver)

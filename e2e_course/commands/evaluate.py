@@ -2,7 +2,7 @@
 scenario or on the benchmark's levels (notebook 04)."""
 from __future__ import annotations
 
-from ..presets import EVAL_SEED_BASE
+from ..sim.scenarios import EVAL_SEED_BASE
 from .common import add_constant_throttle, add_inference, add_preset, add_progress, add_scenario, add_view
 
 
@@ -41,11 +41,20 @@ def driver_spec(args) -> dict:
 
 
 def summary_line(name: str, m: dict) -> str:
-    from ..evaluation.stats import summarise
-    s = summarise(m)
+    from ..evaluation.stats import intervals_of
+    s = intervals_of(m, name)
     return (f"{name:18s} episodes {m['episodes']:3d} | median time to failure {s['median_time_to_failure_s']} | "
             f"autonomy {s['autonomy_percent']} | collisions {m['collisions']:3d} departures {m['lane_departures']:3d}"
             f" | |lat| {m['mean_abs_lateral_offset_m']:.2f} m | {m['fps']:5.1f} FPS")
+
+
+def eval_config(args, seconds=None):
+    """The evaluation the options ask for (``seconds``: a scenario file's duration, which
+    ``--duration`` overrides; else the preset's)."""
+    from ..evaluation.metrics import EvalConfig
+    return EvalConfig.from_preset(args.preset, episodes=args.episodes, seconds=args.duration or seconds,
+                                  seed=args.seed, levels=args.suite, gain=args.gain, cap=args.throttle_cap,
+                                  view=args.view, workers=args.workers, progress=not args.no_progress)
 
 
 def run(args) -> int:
@@ -53,48 +62,45 @@ def run(args) -> int:
 
     from ..evaluation.metrics import finite_json
     from ..files import atomic_write_json
-    from ..presets import get_preset
-    preset = get_preset(args.preset, eval_episodes=args.episodes, eval_seconds=args.duration)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
-    result = run_suite(args, preset) if args.suite else run_scenario(args, preset)
+    result = run_suite(args) if args.suite else run_scenario(args)
     atomic_write_json(out, finite_json(result))
     print(f"metrics written to {out}")
     return 0
 
 
-def run_suite(args, preset) -> dict:
+def run_suite(args) -> dict:
     from ..evaluation.benchmark import run_suite as suite
     if args.scenario_config:
         raise SystemExit("e2e-course evaluate: error: --suite runs the levels' own scenarios; "
                          "leave out --scenario-config (or evaluate one scenario without --suite)")
     name = _name(args)
-    result = suite({name: driver_spec(args)}, args.suite, preset, view=args.view, workers=args.workers,
-                   progress=not args.no_progress)
+    result = suite({name: driver_spec(args)}, eval_config(args))
     for level, res in result["levels"].items():
         print(f"{level:9s} " + summary_line(name, res["drivers"][name]))
     return result
 
 
-def run_scenario(args, preset) -> dict:
+def run_scenario(args) -> dict:
     import json
 
     from ..drive.backends import make_backend
     from ..evaluation.metrics import evaluate, load_scenario_config
-    scenario = {"vehicles_count": preset.vehicles_count, **load_scenario_config(args.scenario_config)}
-    duration = scenario.pop("duration", None) if not args.duration else None
-    duration = args.duration or duration or preset.eval_seconds
+    from ..presets import get_preset
+    scenario = {"vehicles_count": get_preset(args.preset).vehicles_count,
+                **load_scenario_config(args.scenario_config)}
+    config = eval_config(args, scenario.pop("duration", None) if not args.duration else None)
     driver = make_driver(args)
-    backend = make_backend("highway", scenario={**scenario, "duration": duration + 5}, view=args.view)
-    metrics = evaluate(driver, backend, episodes=preset.eval_episodes, seed=args.seed, duration=duration,
-                       progress=not args.no_progress)
+    backend = make_backend("highway", scenario={**scenario, "duration": config.seconds + 5}, view=config.view)
+    metrics = evaluate(driver, backend, config)
     name = _name(args)
     print(summary_line(name, metrics))
     level = "scenario " + json.dumps(scenario, sort_keys=True)
     return {"drivers": {name: metrics}, "level": level,
-            "settings": {"preset": preset.name, "episodes": preset.eval_episodes, "seed": args.seed,
-                         "duration_s": duration, "scenario": scenario, "view": args.view,
-                         "checkpoint": args.checkpoint, "steering_gain": args.gain, "throttle_cap": args.throttle_cap}}
+            "settings": {"preset": config.preset, "episodes": config.episodes, "seed": config.seed,
+                         "duration_s": config.seconds, "scenario": scenario, "view": config.view,
+                         "checkpoint": args.checkpoint, "steering_gain": config.gain, "throttle_cap": config.cap}}
 
 
 def _name(args) -> str:

@@ -26,13 +26,14 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..experiments.pipeline import run_pipeline
+    from ..experiments.pipeline import PipelineConfig, run_pipeline
     from ..presets import get_preset
     preset = get_preset(args.preset)
-    run_pipeline(args.out or f"runs/{preset.name}", preset=preset, seed=args.seed, weights=args.weights,
-                 allow_random_init=args.allow_random_init, gain=args.gain, throttle_cap=args.throttle_cap,
-                 levels=args.suite, view=args.view, workers=args.workers, iterations=args.iterations,
-                 ways=_ways(args.ways), iteration_levels=args.iteration_levels, progress=not args.no_progress)
+    config = PipelineConfig(preset=preset, seed=args.seed, weights=args.weights, allow_random_init=args.allow_random_init,
+                            gain=args.gain, cap=args.throttle_cap, levels=args.suite, view=args.view,
+                            workers=args.workers, iterations=args.iterations, ways=_ways(args.ways),
+                            iteration_levels=args.iteration_levels, progress=not args.no_progress)
+    run_pipeline(args.out or f"runs/{preset.name}", config)
     return 0
 
 

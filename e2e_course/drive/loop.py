@@ -4,16 +4,34 @@ notebook 04 evaluates with it, notebook 05 drives GTA V with it).
 Each step the driver sees an observation, decides, the backend executes, and every
 observer is told ``(obs, decision, next_obs)``. Recording, metrics, progress bars and
 video are observers; nothing else differs between collecting data and testing a model.
+
+The episode's summary owns the course's one failure rule: a failure is a collision, a lane
+departure, a driver failure or a person taking over, and NVIDIA's autonomy charges each
+6 s (:func:`autonomy_percent`). The metrics, their aggregate and the statistics all count
+with it (notebooks 04 and 05).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from ..presets import INTERVENTION_COST_S
 from .backends.base import Backend, Observation
 from .drivers.base import Driver, DriverOutput
 
 FAILURE_POLICIES = ("stop", "reset", "ignore")
+FAILURE_COUNTS = ("collisions", "lane_departures", "driver_failures", "interventions")   # each is a failure
+
+
+def autonomy_percent(failures, elapsed_s):
+    """NVIDIA's autonomy, ``(1 - failures * 6 s / elapsed) * 100``, floored at 0 (and 0 when nothing
+    was driven); for numbers, or element-wise for arrays (the statistics resample with it)."""
+    f, e = np.asarray(failures, float), np.asarray(elapsed_s, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(e > 0, np.maximum((1.0 - f * INTERVENTION_COST_S / e) * 100.0, 0.0), 0.0)
+    return float(a) if a.ndim == 0 else a
 
 
 @dataclass
@@ -35,7 +53,12 @@ class EpisodeSummary:
 
     @property
     def failures(self) -> int:
-        return self.collisions + self.lane_departures + self.driver_failures + self.interventions
+        """Every failure of the episode, takeovers included (:data:`FAILURE_COUNTS`)."""
+        return sum(getattr(self, k) for k in FAILURE_COUNTS)
+
+    @property
+    def autonomy_percent(self) -> float:
+        return autonomy_percent(self.failures, self.time)
 
     @property
     def fps(self) -> float:

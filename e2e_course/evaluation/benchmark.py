@@ -1,18 +1,18 @@
-"""A benchmark that separates drivers: named levels of the scenario, each with its own held-out
-seeds, run for every driver and scored with intervals (notebook 04; ``e2e-course evaluate --suite``).
+"""A benchmark that separates drivers: the named levels of the scenario table
+(:data:`~e2e_course.sim.scenarios.LEVELS`), each with its own held-out seeds, run for every
+driver and scored with intervals (notebook 04; ``e2e-course evaluate --suite``).
 
-A level is a scenario config (:data:`~e2e_course.sim.road.SETTINGS`) on top of the preset's
-traffic. The scripted expert drives every level (a test checks >= 99 % autonomy) and the
-constant driver fails on every one, so each level measures something a driver can learn. A
-suite runs (driver, level) jobs, in parallel worker processes if asked, and keeps each
-result as ``eval/<level>/<driver>.json`` so a run that is stopped resumes.
+The scripted expert drives every level (a test checks >= 99 % autonomy) and the constant
+driver fails on every one, so each level measures something a driver can learn. A suite runs
+(driver, level) jobs, in parallel worker processes if asked, and keeps each result, with its
+intervals, as ``eval/<level>/<driver>.json`` so a run that is stopped resumes.
 """
 from __future__ import annotations
 
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 from ..drive.backends import make_backend
@@ -20,59 +20,18 @@ from ..drive.drivers import ConstantDriver
 from ..drive.drivers.expert import ExpertDriver
 from ..errors import CourseError
 from ..explain.maps import Explainer
-from ..files import atomic_write_json
-from ..presets import CONSTANT_THROTTLE, EVAL_SEED_BASE, STEERING_GAIN, THROTTLE_CAP, get_preset
-from ..sim.road import check_scenario
-from .metrics import FailureGallery, evaluate, finite_json
+from ..files import atomic_write_json, file_sha256
+from ..presets import CONSTANT_THROTTLE, STEERING_GAIN, THROTTLE_CAP
+from ..sim.scenarios import LEVELS, level_names, level_scenario
+from .metrics import EvalConfig, FailureGallery, evaluate, finite_json
+
+# Results are kept and resumed only when their settings match; this number changes with what a
+# result holds, so files written before (without intervals or the failures column) are redone.
+RESULTS_FORMAT = 2
 
 
-class LevelError(CourseError, ValueError):
-    """An unknown level or suite name."""
-
-
-@dataclass(frozen=True)
-class Level:
-    name: str
-    doc: str
-    scenario: dict
-
-
-LEVELS: dict[str, Level] = {level.name: level for level in (
-    Level("cruise", "the course as collected: curved 4-lane highway (radii 600-900 m), the preset's traffic", {}),
-    Level("traffic", "denser and slower traffic (35 cars at 14-20 m/s); neighbours cut in ahead 4 times a minute",
-          {"vehicles_count": 35, "traffic_speed": [14.0, 20.0], "cut_in_rate": 4.0}),
-    Level("curves", "tighter arcs (radii 300-450 m) and S-bends", {"curve_radius_scale": 0.5, "s_bends": True}),
-    Level("lighting", "dusk, and shadows across the road (the dashcam's light; top-down views see no change)",
-          {"lighting": "dusk", "shadows": 0.5}),
-    Level("lag", "control at 7.5 Hz arriving one step late, the simulator still at 15 Hz (the paper's 5-10 FPS loop)",
-          {"control_hz": 7.5, "latency_steps": 1}),
-    Level("unseen", "3 lanes of 3.5 m: a lane count and width the training data never had",
-          {"lanes_count": 3, "lane_width": 3.5}),
-)}
-SUITES = {"standard": tuple(LEVELS), "cruise": ("cruise",)}
-
-
-def level_names(spec: str | list | tuple) -> list[str]:
-    """``"standard"``, ``"cruise,lag"`` or a list -> level names; an unknown one lists the known ones."""
-    names = list(SUITES[spec]) if isinstance(spec, str) and spec in SUITES else \
-        (spec.split(",") if isinstance(spec, str) else list(spec))
-    unknown = [n for n in names if n not in LEVELS]
-    if unknown or not names:
-        raise LevelError(f"unknown level {unknown[0] if unknown else spec!r}; levels: {', '.join(LEVELS)}; "
-                         f"suites: {', '.join(SUITES)}")
-    return names
-
-
-def level_scenario(name: str, preset) -> dict:
-    """The level's scenario on top of the preset's traffic, checked (``duration`` leaves room after the episode)."""
-    cfg = {"vehicles_count": preset.vehicles_count, **LEVELS[name].scenario, "duration": preset.eval_seconds + 5}
-    return check_scenario(cfg, where=f"level {name!r}")
-
-
-def level_seeds(name: str, episodes: int) -> list[int]:
-    """Held-out seeds of a level: 10,000 + 1,000 x its place in the table (collection uses 0, 1, ...)."""
-    base = EVAL_SEED_BASE + 1000 * list(LEVELS).index(name)
-    return list(range(base, base + episodes))
+class DriverSpecError(CourseError, ValueError):
+    """A driver spec of an unknown kind."""
 
 
 # -- drivers described as data, so worker processes can build them ----------------------------------
@@ -94,7 +53,7 @@ def make_driver(spec: dict, threads: int | None = None):
         return ExpertDriver(mix="100,0,0", seed=spec.get("seed", 0))
     if spec["kind"] == "constant":
         return ConstantDriver(0.0, spec.get("throttle", CONSTANT_THROTTLE))
-    raise LevelError(f"unknown driver kind {spec['kind']!r}; expected model, expert or constant")
+    raise DriverSpecError(f"unknown driver kind {spec['kind']!r}; expected model, expert or constant")
 
 
 # -- one (driver, level) job ------------------------------------------------------------------------
@@ -110,8 +69,8 @@ def run_job(job: dict) -> dict:
     gallery = FailureGallery(job["gallery"], job["driver"], backend.fps, saliency=gallery_saliency(job, driver)) \
         if job.get("gallery") else None
     t0 = time.perf_counter()
-    m = evaluate(driver, backend, episodes=len(job["seeds"]), seed=job["seeds"][0], duration=job["duration"],
-                 observers=[gallery] if gallery else [], progress=False, keep_traces=True)
+    config = replace(job["config"], episodes=len(job["seeds"]), seed=job["seeds"][0], progress=False)
+    m = evaluate(driver, backend, config, observers=[gallery] if gallery else [], keep_traces=True)
     backend.close()
     m["first_trace"] = {k: np.asarray(v).tolist() for k, v in m.pop("traces")[0].items()}
     m["gallery"] = gallery.saved if gallery else []
@@ -127,46 +86,46 @@ def gallery_saliency(job: dict, driver):
     return Explainer.from_driver(driver, job["saliency"])
 
 
-def job_settings(level: str, preset, view: str, spec: dict) -> dict:
+def job_settings(level: str, config: EvalConfig, spec: dict) -> dict:
     """What a result depends on; a model is named by its checkpoint's content, not its path."""
     driver = dict(spec)
     if "checkpoint" in driver:
-        from ..files import file_sha256
         driver["checkpoint"] = "sha256:" + file_sha256(driver["checkpoint"])[:16]
-    return {"level": level, "scenario": level_scenario(level, preset), "seeds": level_seeds(level, preset.eval_episodes),
-            "duration_s": preset.eval_seconds, "view": view, "driver": driver, "preset": preset.name}
+    return {"level": level, "scenario": level_scenario(level, config.vehicles_count, config.seconds),
+            "seeds": LEVELS[level].seeds(config.episodes), "duration_s": config.seconds, "view": config.view,
+            "driver": driver, "preset": config.preset, "results_format": RESULTS_FORMAT}
 
 
 # -- a suite ------------------------------------------------------------------------------------------
-def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str = "dashcam", workers: int = 1,
-              progress: bool = True, log=print) -> dict:
-    """Every driver (name -> spec) on every level; results kept under ``out/eval`` and resumed.
+def run_suite(drivers: dict, config: EvalConfig, out=None, log=print) -> dict:
+    """Every driver (name -> spec) on every level of ``config.levels``; results kept under
+    ``out/eval`` and resumed.
 
     Returns ``{"suite", "preset", "view", "levels": {level: {"settings", "drivers": {name: metrics}}}}``.
     """
     from tqdm.auto import tqdm
 
-    preset, names = get_preset(preset), level_names(levels)
+    names = level_names(config.levels)
     out = Path(out) if out is not None else None
-    results = {n: {"settings": {k: v for k, v in job_settings(n, preset, view, EXPERT).items() if k != "driver"},
+    results = {n: {"settings": {k: v for k, v in job_settings(n, config, EXPERT).items() if k != "driver"},
                    "drivers": {}} for n in names}
     jobs = []
     for level in names:
         for name, spec in drivers.items():
-            settings = job_settings(level, preset, view, spec)
+            settings = job_settings(level, config, spec)
             path = out / "eval" / level / f"{name}.json" if out else None
             done = _load_done(path, settings)
             if done is not None:
                 results[level]["drivers"][name] = done
                 continue
             jobs.append({"driver": name, "spec": spec, "level": level, "scenario": settings["scenario"],
-                         "view": view, "seeds": settings["seeds"], "duration": preset.eval_seconds,
+                         "view": config.view, "seeds": settings["seeds"], "config": config,
                          "gallery": str(out / "gallery" / level) if out else None,
-                         "threads": 1 if workers > 1 else None, "settings": settings, "path": path})
+                         "threads": 1 if config.workers > 1 else None, "settings": settings, "path": path})
     if log and len(jobs) < len(names) * len(drivers):
         log(f"      {len(names) * len(drivers) - len(jobs)} (driver, level) results evaluated earlier, kept")
-    bar = tqdm(total=len(jobs), desc="benchmark", unit="job", disable=not progress or not jobs)
-    for job, metrics in _run_all(jobs, workers):
+    bar = tqdm(total=len(jobs), desc="benchmark", unit="job", disable=not config.progress or not jobs)
+    for job, metrics in _run_all(jobs, config.workers):
         metrics["settings"], metrics["level"] = job["settings"], job["level"]
         if job["path"] is not None:
             job["path"].parent.mkdir(parents=True, exist_ok=True)
@@ -177,8 +136,8 @@ def run_suite(drivers: dict, levels="standard", preset=None, out=None, view: str
     bar.close()
     for res in results.values():       # in the order the drivers were given, whichever job finished first
         res["drivers"] = {d: res["drivers"][d] for d in drivers if d in res["drivers"]}
-    return {"suite": levels if isinstance(levels, str) else ",".join(names), "preset": preset.name, "view": view,
-            "levels": results}
+    suite = config.levels if isinstance(config.levels, str) else ",".join(names)
+    return {"suite": suite, "preset": config.preset, "view": config.view, "levels": results}
 
 
 def _run_all(jobs: list, workers: int):
@@ -207,12 +166,3 @@ def _load_done(path, settings: dict):
     except json.JSONDecodeError:
         return None
     return done if done.get("settings") == json.loads(json.dumps(settings)) else None
-
-
-def levels_table() -> str:
-    """The levels as Markdown (README and notebook 04)."""
-    rows = ["| level | what changes | scenario settings |", "|---|---|---|"]
-    for level in LEVELS.values():
-        cfg = ", ".join(f"`{k}`: {json.dumps(v)}" for k, v in level.scenario.items()) or "(none)"
-        rows.append(f"| `{level.name}` | {level.doc} | {cfg} |")
-    return "\n".join(rows)

@@ -2,25 +2,28 @@
 
 The metrics follow the paper (Fig. 9: time driven before going completely out of the lane
 or hitting a vehicle) and NVIDIA's PilotNet paper (autonomy: every failure is an
-intervention that costs 6 s; ``(1 - interventions * 6 / elapsed) * 100``). Each episode
-runs with ``on_failure="reset"``: the car is put back on its lane centre and drives on, so
-one run gives both the time to the first failure and the autonomy over the whole episode.
+intervention that costs 6 s; ``(1 - failures * 6 / elapsed) * 100``), counted by the loop's
+one failure rule (:class:`~e2e_course.drive.loop.EpisodeSummary`). Each episode runs with
+``on_failure="reset"``: the car is put back on its lane centre and drives on, so one run
+gives both the time to the first failure and the autonomy over the whole episode. Every
+result carries the 95 % intervals of its summaries (:func:`~e2e_course.evaluation.stats.with_intervals`).
 """
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..drive.loop import EpisodeSummary, Observer, run_episode
+from ..drive.loop import EpisodeSummary, Observer, autonomy_percent, run_episode
 from ..drive.video import overlay
 from ..files import atomic_write_bytes
-from ..presets import EVAL_SEED_BASE, INTERVENTION_COST_S
-from ..sim.road import ScenarioError, check_scenario
+from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
+from ..sim.scenarios import EVAL_SEED_BASE, ScenarioError, check_scenario
+from .stats import with_intervals
 
 METRIC_KEYS = ("episodes", "mean_time_to_failure_s", "median_time_to_failure_s", "autonomy_percent",
                "collisions", "lane_departures", "mean_abs_lateral_offset_m", "fps", "model_latency_ms_p50")
@@ -46,11 +49,38 @@ class TraceObserver(Observer):
         return dict(zip(("time", "lateral_offset", "speed", "steering", "throttle", "failure", "lane"), a.T))
 
 
-def autonomy_percent(interventions: int, elapsed_s: float, cost_s: float = INTERVENTION_COST_S) -> float:
-    """PilotNet's autonomy: ``(1 - interventions * cost / elapsed) * 100``, floored at 0."""
-    if elapsed_s <= 0:
-        return 0.0
-    return max(0.0, (1.0 - interventions * cost_s / elapsed_s) * 100.0)
+@dataclass(frozen=True)
+class EvalConfig:
+    """Everything an evaluation or the benchmark suite depends on but the drivers (notebook 04).
+
+    ``episodes`` of ``seconds`` simulated s each, in ``vehicles_count`` cars of traffic; one
+    scenario drives seeds ``seed, seed + 1, ...``, the suite each of ``levels``' own held-out
+    seeds. ``gain`` and ``cap`` are the paper's inference rule for model drivers; ``workers``
+    evaluation processes run the suite's (driver, level) jobs. :meth:`from_preset` fills it."""
+
+    preset: str
+    episodes: int
+    seconds: float
+    vehicles_count: int
+    seed: int = EVAL_SEED_BASE
+    levels: str | tuple = "standard"
+    gain: float = STEERING_GAIN
+    cap: float = THROTTLE_CAP
+    view: str = DEFAULT_VIEW
+    workers: int = 1
+    progress: bool = True
+
+    @classmethod
+    def from_preset(cls, preset=None, **overrides) -> "EvalConfig":
+        """The preset's evaluation sizes; ``overrides`` that are not None replace fields."""
+        p = get_preset(preset)
+        config = cls(p.name, p.eval_episodes, p.eval_seconds, p.vehicles_count)
+        return replace(config, **{k: v for k, v in overrides.items() if v is not None})
+
+    @property
+    def seeds(self) -> list[int]:
+        """The seeds of a one-scenario evaluation."""
+        return list(range(self.seed, self.seed + self.episodes))
 
 
 @dataclass
@@ -63,6 +93,8 @@ class EpisodeMetrics:
     collisions: int
     lane_departures: int
     driver_failures: int
+    interventions: int             # a person took over
+    failures: int                  # all of them, the loop's rule
     autonomy_percent: float
     mean_abs_lateral_offset_m: float
     mean_speed_mps: float
@@ -82,7 +114,7 @@ def episode_metrics(summary: EpisodeSummary, trace: dict[str, np.ndarray]) -> Ep
         seed=summary.seed, duration_s=summary.time, time_to_failure_s=float(first),
         failed=bool(summary.failure_times), distance_m=summary.distance, collisions=summary.collisions,
         lane_departures=summary.lane_departures, driver_failures=summary.driver_failures,
-        autonomy_percent=autonomy_percent(summary.failures, summary.time),
+        interventions=summary.interventions, failures=summary.failures, autonomy_percent=summary.autonomy_percent,
         mean_abs_lateral_offset_m=float(np.abs(lat).mean()) if len(lat) else math.nan,
         mean_speed_mps=float(trace["speed"].mean()) if len(trace["speed"]) else math.nan,
         fps=summary.fps, latency_ms_p50=float(np.percentile(ms, 50)) if len(ms) else math.nan,
@@ -91,10 +123,11 @@ def episode_metrics(summary: EpisodeSummary, trace: dict[str, np.ndarray]) -> Ep
 
 
 def aggregate(episodes: list[EpisodeMetrics]) -> dict:
-    """The per-driver table: means and medians over episodes plus the per-episode rows."""
+    """The per-driver table: means and medians over episodes, their 95 % intervals, and the
+    per-episode rows."""
     ttf = np.array([e.time_to_failure_s for e in episodes])
     elapsed = sum(e.duration_s for e in episodes)
-    failures = sum(e.collisions + e.lane_departures + e.driver_failures for e in episodes)
+    failures = sum(e.failures for e in episodes)
     w = np.array([e.duration_s for e in episodes])
 
     def wmean(name):
@@ -103,16 +136,17 @@ def aggregate(episodes: list[EpisodeMetrics]) -> dict:
         return float(np.average(v[ok], weights=w[ok])) if ok.any() else math.nan
     lat_p50 = [e.latency_ms_p50 for e in episodes if math.isfinite(e.latency_ms_p50)]
     lat_p95 = [e.latency_ms_p95 for e in episodes if math.isfinite(e.latency_ms_p95)]
-    return {
+    return with_intervals({
         "episodes": len(episodes),
         "mean_time_to_failure_s": float(ttf.mean()) if len(ttf) else math.nan,
         "median_time_to_failure_s": float(np.median(ttf)) if len(ttf) else math.nan,
         "episodes_without_failure": int(sum(not e.failed for e in episodes)),
         "autonomy_percent": autonomy_percent(failures, elapsed),
-        "interventions": int(failures),
+        "failures": int(failures),
         "collisions": int(sum(e.collisions for e in episodes)),
         "lane_departures": int(sum(e.lane_departures for e in episodes)),
         "driver_failures": int(sum(e.driver_failures for e in episodes)),
+        "interventions": int(sum(e.interventions for e in episodes)),
         "failure_kinds": _count_kinds(episodes),
         "elapsed_s": float(elapsed),
         "distance_m": float(sum(e.distance_m for e in episodes)),
@@ -122,7 +156,7 @@ def aggregate(episodes: list[EpisodeMetrics]) -> dict:
         "model_latency_ms_p50": float(np.median(lat_p50)) if lat_p50 else math.nan,
         "model_latency_ms_p95": float(np.median(lat_p95)) if lat_p95 else math.nan,
         "per_episode": [asdict(e) for e in episodes],
-    }
+    })
 
 
 def _count_kinds(episodes) -> dict:
@@ -191,20 +225,16 @@ def finite_json(obj):
     return obj
 
 
-def held_out_seeds(n: int, seed: int = EVAL_SEED_BASE) -> list[int]:
-    return list(range(seed, seed + n))
-
-
-def evaluate(driver, backend, episodes: int = 10, seed: int = EVAL_SEED_BASE, duration: float = 60.0,
-             observers=(), progress: bool = True, keep_traces: bool = False, desc: str | None = None) -> dict:
-    """Drive ``episodes`` episodes on seeds ``seed, seed+1, ...`` and return :func:`aggregate`'s dict
-    (plus ``traces`` per episode when ``keep_traces``)."""
+def evaluate(driver, backend, config: EvalConfig, observers=(), keep_traces: bool = False,
+             desc: str | None = None) -> dict:
+    """Drive ``config.episodes`` episodes of ``config.seconds`` on seeds ``config.seed, +1, ...``
+    and return :func:`aggregate`'s dict (plus ``traces`` per episode when ``keep_traces``)."""
     trace = TraceObserver()
     rows, traces = [], []
-    bar = tqdm(held_out_seeds(episodes, seed), desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
-               unit="episode", disable=not progress)
+    bar = tqdm(config.seeds, desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
+               unit="episode", disable=not config.progress)
     for k, s in enumerate(bar):
-        summary = run_episode(backend, driver, [trace, *observers], seed=s, episode=k, duration=duration,
+        summary = run_episode(backend, driver, [trace, *observers], seed=s, episode=k, duration=config.seconds,
                               on_failure="reset")
         arrays = trace.arrays()
         rows.append(episode_metrics(summary, arrays))
@@ -219,7 +249,7 @@ def evaluate(driver, backend, episodes: int = 10, seed: int = EVAL_SEED_BASE, du
 
 def load_scenario_config(text_or_path, option: str = "--scenario-config") -> dict:
     """``--scenario-config``: a JSON object (inline or a file) of scenario settings, each checked
-    by :func:`~e2e_course.sim.road.check_scenario`; errors name the option and the key."""
+    by :func:`~e2e_course.sim.scenarios.check_scenario`; errors name the option and the key."""
     from pathlib import Path
     if text_or_path is None:
         return {}

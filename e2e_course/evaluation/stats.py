@@ -18,16 +18,17 @@ from __future__ import annotations
 import inspect
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy import stats as _scipy_stats
 
+from ..drive.loop import autonomy_percent
 from ..errors import CourseError
-from ..presets import INTERVENTION_COST_S
 
 DEFAULT_RESAMPLES = 9999
+SUMMARY_METRICS = ("mean_time_to_failure_s", "median_time_to_failure_s", "autonomy_percent")
 COMPARED_METRICS = ("time_to_failure_s", "autonomy_percent")
 _STATISTICS = {"mean": np.mean, "median": np.median}
 _DEGENERATE = getattr(_scipy_stats, "DegenerateDataWarning", RuntimeWarning)
@@ -37,6 +38,29 @@ _RNG_ARG = "rng" if "rng" in inspect.signature(_scipy_stats.bootstrap).parameter
 
 class StatsError(CourseError, ValueError):
     """Data the statistics cannot be computed from (empty, NaN, mismatched runs)."""
+
+
+# -- how intervals are drawn ---------------------------------------------------------------
+@dataclass(frozen=True)
+class Bootstrap:
+    """How an interval is drawn: ``confidence``, ``resamples`` of the episodes, the generator's
+    ``seed`` (the same seed gives the same interval) and scipy's ``method`` (BCa or percentile)."""
+
+    confidence: float = 0.95
+    resamples: int = DEFAULT_RESAMPLES
+    seed: int = 0
+    method: str = "BCa"
+
+    def __post_init__(self):
+        if not 0 < self.confidence < 1:
+            raise StatsError(f"confidence must lie strictly between 0 and 1 (e.g. 0.95), got {self.confidence!r}")
+        if int(self.resamples) != self.resamples or self.resamples < 1:
+            raise StatsError(f"resamples must be a whole number >= 1, got {self.resamples!r}")
+
+    def to_dict(self) -> dict:
+        """What a results file states about its intervals."""
+        return {"method": self.method, "confidence": self.confidence, "resamples": int(self.resamples),
+                "seed": self.seed, "over": "episodes"}
 
 
 # -- the interval --------------------------------------------------------------------------
@@ -57,6 +81,18 @@ class Interval:
     @property
     def width(self) -> float:
         return self.high - self.low
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "interval") -> "Interval":
+        """An interval as a results file holds it (``estimate``, ``low``, ``high``, ...)."""
+        try:
+            return cls(**{k: d[k] for k in ("estimate", "low", "high")},
+                       **{k: d[k] for k in ("confidence", "n", "unit") if k in d})
+        except (KeyError, TypeError):
+            raise StatsError(f"{where}: expected an interval with estimate, low and high, got {d!r}") from None
 
     def __str__(self) -> str:
         d = _decimals(self.width, self.estimate)
@@ -106,31 +142,23 @@ def _takes_axis(f: Callable) -> bool:
         return False
 
 
-def _check_settings(confidence: float, n_resamples: int) -> None:
-    if not 0 < confidence < 1:
-        raise StatsError(f"confidence must lie strictly between 0 and 1 (e.g. 0.95), got {confidence!r}")
-    if int(n_resamples) != n_resamples or n_resamples < 1:
-        raise StatsError(f"n_resamples must be a whole number >= 1, got {n_resamples!r}")
-
-
 # -- the bootstrap ------------------------------------------------------------------------------
-def _bootstrap(data: tuple[np.ndarray, ...], statistic: Callable, confidence: float, n_resamples: int,
-               seed, method: str, unit: str) -> Interval:
+def _bootstrap(data: tuple[np.ndarray, ...], statistic: Callable, bootstrap: Bootstrap, unit: str) -> Interval:
     """scipy's bootstrap over episodes (the arrays of ``data`` resampled together), degenerate
     cases answered without NaN or warnings."""
-    _check_settings(confidence, n_resamples)
+    confidence = bootstrap.confidence
     n = len(data[0])
     estimate = float(statistic(*data))
     if n == 1 or all(np.all(d == d[0]) for d in data):
         return Interval(estimate, estimate, estimate, confidence, n, unit)
-    kwargs = dict(confidence_level=confidence, method=method, paired=len(data) > 1,
+    kwargs = dict(confidence_level=confidence, method=bootstrap.method, paired=len(data) > 1,
                   vectorized=_takes_axis(statistic))
     with warnings.catch_warnings():
         # BCa warns on degenerate distributions; both cases are answered below
         warnings.simplefilter("ignore", _DEGENERATE)
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = _scipy_stats.bootstrap(data, statistic, n_resamples=int(n_resamples),
-                                     **{_RNG_ARG: np.random.default_rng(seed)}, **kwargs)
+        res = _scipy_stats.bootstrap(data, statistic, n_resamples=int(bootstrap.resamples),
+                                     **{_RNG_ARG: np.random.default_rng(bootstrap.seed)}, **kwargs)
         spread = float(np.ptp(res.bootstrap_distribution))
         if spread <= 1e-12 * max(1.0, abs(estimate)):
             return Interval(estimate, estimate, estimate, confidence, n, unit)
@@ -142,36 +170,25 @@ def _bootstrap(data: tuple[np.ndarray, ...], statistic: Callable, confidence: fl
     return Interval(estimate, float(low), float(high), confidence, n, unit)
 
 
-def bootstrap_interval(values, statistic="mean", confidence: float = 0.95,
-                       n_resamples: int = DEFAULT_RESAMPLES, seed=0, method: str = "BCa",
-                       unit: str = "") -> Interval:
+def bootstrap_interval(values, statistic="mean", bootstrap: Bootstrap = Bootstrap(), unit: str = "") -> Interval:
     """``statistic`` ("mean", "median" or a callable ``f(x, axis=-1)``) of per-episode ``values``
-    with its bootstrap interval; the same ``seed`` gives the same interval."""
-    return _bootstrap((_values(values, "values"),), _statistic(statistic), confidence, n_resamples,
-                      seed, method, unit)
+    with its bootstrap interval; the same ``bootstrap.seed`` gives the same interval."""
+    return _bootstrap((_values(values, "values"),), _statistic(statistic), bootstrap, unit)
 
 
-def autonomy_stat(cost_s: float = INTERVENTION_COST_S) -> Callable:
-    """Autonomy of a set of episodes: ``(1 - sum(failures) * cost / sum(elapsed)) * 100``, floored at 0."""
-    def autonomy(failures, elapsed, axis=-1):
-        f, e = np.sum(failures, axis=axis), np.sum(elapsed, axis=axis)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = (1.0 - f * cost_s / e) * 100.0
-        return np.where(e > 0, np.maximum(a, 0.0), 0.0)
-    return autonomy
+def pooled_autonomy(failures, elapsed, axis=-1):
+    """Autonomy of a set of episodes: the loop's rule on the sums of their failures and elapsed time."""
+    return autonomy_percent(np.sum(failures, axis=axis), np.sum(elapsed, axis=axis))
 
 
-def autonomy_interval(failures, elapsed_s, cost_s: float = INTERVENTION_COST_S, confidence: float = 0.95,
-                      n_resamples: int = DEFAULT_RESAMPLES, seed=0, method: str = "BCa") -> Interval:
+def autonomy_interval(failures, elapsed_s, bootstrap: Bootstrap = Bootstrap()) -> Interval:
     """PilotNet's autonomy over the whole set of episodes (a ratio of sums, not a mean of
     per-episode values) with an interval that resamples (failures, elapsed) episode pairs."""
     f, e = _values(failures, "failures"), _values(elapsed_s, "elapsed_s")
     _same_length(f, e, "failures and elapsed_s")
     if np.any(f < 0) or np.any(e < 0):
         raise StatsError("failures and elapsed_s must not be negative")
-    if not cost_s > 0:
-        raise StatsError(f"cost_s must be positive, got {cost_s!r}")
-    return _bootstrap((f, e), autonomy_stat(cost_s), confidence, n_resamples, seed, method, "%")
+    return _bootstrap((f, e), pooled_autonomy, bootstrap, "%")
 
 
 # -- two drivers on the same seeds -------------------------------------------------------------
@@ -218,20 +235,18 @@ def _difference_stat(statistic: Callable) -> Callable:
     return diff
 
 
-def paired_difference(a, b, statistic="mean", confidence: float = 0.95,
-                      n_resamples: int = DEFAULT_RESAMPLES, seed=0, method: str = "BCa",
-                      name_a: str = "A", name_b: str = "B", unit: str = "") -> PairedDifference:
+def paired_difference(a, b, statistic="mean", bootstrap: Bootstrap = Bootstrap(), name_a: str = "A",
+                      name_b: str = "B", unit: str = "") -> PairedDifference:
     """``statistic(b) - statistic(a)`` for two drivers on the same seeds (``a[i]``, ``b[i]``:
     seed ``i``), resampling seeds so each pair stays together."""
     a, b = _values(a, name_a), _values(b, name_b)
     _same_length(a, b, f"{name_a} and {name_b}")
     stat = _statistic(statistic)
     if np.array_equal(a, b):              # identical runs: exactly no difference
-        _check_settings(confidence, n_resamples)
         est = float(stat(b) - stat(a))
-        d = Interval(est, est, est, confidence, len(a), unit)
+        d = Interval(est, est, est, bootstrap.confidence, len(a), unit)
     else:
-        d = _bootstrap((a, b), _difference_stat(stat), confidence, n_resamples, seed, method, unit)
+        d = _bootstrap((a, b), _difference_stat(stat), bootstrap, unit)
     name = statistic if isinstance(statistic, str) else getattr(statistic, "__name__", "statistic")
     return PairedDifference(d, _verdict(d, name_a, name_b), name_a, name_b, name)
 
@@ -274,7 +289,8 @@ def _column(rows: list[dict], key: str, name: str) -> np.ndarray:
 
 
 def _failures(rows: list[dict], name: str) -> np.ndarray:
-    return sum(_column(rows, k, name) for k in ("collisions", "lane_departures", "driver_failures"))
+    """Each episode's failures as the loop counted them (its summary's rule, takeovers included)."""
+    return _column(rows, "failures", name)
 
 
 def _check_same_seeds(sa: list, sb: list, na: str, nb: str) -> None:
@@ -329,14 +345,14 @@ class Comparison:
 
 
 def compare_runs(run_a: Mapping, run_b: Mapping, metric: str | Sequence[str] = COMPARED_METRICS,
-                 statistic="mean", name_a: str = "A", name_b: str = "B", confidence: float = 0.95,
-                 n_resamples: int = DEFAULT_RESAMPLES, seed=0, method: str = "BCa",
-                 cost_s: float = INTERVENTION_COST_S) -> Comparison:
+                 statistic="mean", name_a: str = "A", name_b: str = "B",
+                 bootstrap: Bootstrap = Bootstrap()) -> Comparison:
     """Compare two ``evaluate()`` results paired by seed; refuses runs on other seeds or levels.
     (A JSON file of ``e2e-course evaluate`` with one driver is accepted too.)
 
     ``metric``: the per-episode key(s) to test (default time to failure and per-episode
-    autonomy). The level's autonomy of each run is the ratio over all its episodes."""
+    autonomy). The level's autonomy of each run is the ratio over all its episodes, as its
+    file states it when drawn the same way (else computed from its episodes)."""
     run_a, run_b = _unwrap(run_a, name_a), _unwrap(run_b, name_b)
     rows_a, rows_b = _rows(run_a, name_a), _rows(run_b, name_b)
     seeds_a, seeds_b = [r.get("seed") for r in rows_a], [r.get("seed") for r in rows_b]
@@ -344,17 +360,16 @@ def compare_runs(run_a: Mapping, run_b: Mapping, metric: str | Sequence[str] = C
     _check_same_level(run_a, run_b, name_a, name_b)
     metrics = (metric,) if isinstance(metric, str) else tuple(metric)
     diffs = {m: paired_difference(_column(rows_a, m, name_a), _column(rows_b, m, name_b), statistic,
-                                  confidence, n_resamples, seed, method, name_a, name_b, _unit(m))
+                                  bootstrap, name_a, name_b, _unit(m))
              for m in metrics}
-    autonomy = {n: autonomy_interval(_failures(rows, n), _column(rows, "duration_s", n), cost_s,
-                                     confidence, n_resamples, seed, method)
-                for n, rows in ((name_a, rows_a), (name_b, rows_b))}
+    autonomy = {n: _stated(run, bootstrap).get("autonomy_percent")
+                or autonomy_interval(_failures(_rows(run, n), n), _column(_rows(run, n), "duration_s", n), bootstrap)
+                for n, run in ((name_a, run_a), (name_b, run_b))}
     return Comparison(run_a.get("level"), tuple(seeds_a), name_a, name_b, diffs, autonomy,
                       _settings_notes(run_a, run_b, name_a, name_b))
 
 
-def summarise(result: Mapping, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES, seed=0,
-              method: str = "BCa", cost_s: float = INTERVENTION_COST_S) -> dict:
+def summarise(result: Mapping, bootstrap: Bootstrap = Bootstrap()) -> dict:
     """Mean and median time to failure and the level's autonomy of one ``evaluate()`` result,
     each an :class:`Interval`; a mapping ``{driver name: result}`` (or the JSON file of
     ``e2e-course evaluate``, ``{"drivers": {...}}``) gives one such dict per driver."""
@@ -362,13 +377,39 @@ def summarise(result: Mapping, confidence: float = 0.95, n_resamples: int = DEFA
         result = result.get("drivers", result)          # the JSON file e2e-course evaluate writes
         if not result:
             raise StatsError("summarise: nothing to summarise (pass an evaluate() result or {name: result})")
-        return {name: summarise(r, confidence, n_resamples, seed, method, cost_s) for name, r in result.items()}
+        return {name: summarise(r, bootstrap) for name, r in result.items()}
     rows = _rows(result, "result")
     ttf = _column(rows, "time_to_failure_s", "result")
-    opts = dict(confidence=confidence, n_resamples=n_resamples, seed=seed, method=method)
     return {
-        "mean_time_to_failure_s": bootstrap_interval(ttf, "mean", unit="s", **opts),
-        "median_time_to_failure_s": bootstrap_interval(ttf, "median", unit="s", **opts),
+        "mean_time_to_failure_s": bootstrap_interval(ttf, "mean", bootstrap, unit="s"),
+        "median_time_to_failure_s": bootstrap_interval(ttf, "median", bootstrap, unit="s"),
         "autonomy_percent": autonomy_interval(_failures(rows, "result"), _column(rows, "duration_s", "result"),
-                                              cost_s, **opts),
+                                              bootstrap),
     }
+
+
+# -- intervals in results files ---------------------------------------------------------------
+def with_intervals(result: dict, bootstrap: Bootstrap = Bootstrap()) -> dict:
+    """``result`` (``aggregate``'s dict) with its summaries' intervals and how they were drawn, so
+    a results file carries them (``intervals``: metric -> estimate, low, high, ...; ``bootstrap``)."""
+    intervals = summarise(result, bootstrap) if result.get("per_episode") else {}
+    return {**result, "intervals": {k: iv.to_dict() for k, iv in intervals.items()},
+            "bootstrap": bootstrap.to_dict()}
+
+
+def _stated(result: Mapping, bootstrap: Bootstrap | None = None) -> dict:
+    """The intervals a result states (drawn as ``bootstrap`` says, when given), as Intervals."""
+    if bootstrap is not None and result.get("bootstrap") != bootstrap.to_dict():
+        return {}
+    return {k: Interval.from_dict(v, f"intervals.{k}") for k, v in (result.get("intervals") or {}).items()}
+
+
+def intervals_of(result: Mapping, name: str = "result") -> dict:
+    """metric -> :class:`Interval` as a results file states them (what the report and figures show);
+    a result written without them (an older file) is refused, naming it."""
+    stated = _stated(result)
+    missing = [m for m in SUMMARY_METRICS if m not in stated]
+    if missing:
+        raise StatsError(f"{name}: states no interval for {', '.join(missing)} (written by an older e2e-course?); "
+                         "evaluate it again")
+    return stated

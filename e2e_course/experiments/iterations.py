@@ -18,6 +18,7 @@ are the pipeline's own evaluations (``out/eval``).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.dataset import DatasetError, read_manifest
@@ -26,19 +27,45 @@ from ..drive.drivers.dagger import DaggerDriver, beta_schedule
 from ..drive.drivers.expert import ExpertDriver
 from ..drive.drivers.model import ModelDriver
 from ..drive.loop import run_episode
-from ..evaluation.benchmark import level_names, model_spec, run_suite
-from ..evaluation.metrics import propose_mix
-from ..evaluation.stats import summarise
+from ..evaluation.benchmark import model_spec, run_suite
+from ..evaluation.metrics import EvalConfig, propose_mix
+from ..evaluation.stats import Bootstrap, summarise
 from ..files import atomic_write_json, atomic_write_text
 from ..learn.train import TrainConfig
 from ..learn.train_one import train_one
-from ..presets import DEFAULT_MIX, DEFAULT_VIEW, get_preset
+from ..presets import DEFAULT_MIX, DEFAULT_VIEW, Preset, get_preset
 from ..record.collect import collect
 from ..record.recorder import DatasetRecorder
 from ..report.figures import display_name, plot_iterations, pyplot
+from ..sim.scenarios import DAGGER_SEED_BASE, MIX_SEED_BASE, level_names
 
 WAYS = ("mix", "dagger")
-MIX_SEED_BASE, DAGGER_SEED_BASE = 1000, 5000       # collection seeds per round (evaluation uses 10,000+)
+DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")
+
+
+@dataclass(frozen=True)
+class IterationConfig:
+    """Fig. 9's rounds: ``rounds`` of each of ``ways``, scored on ``levels`` (notebook 04).
+
+    ``preset`` sizes each round's recording, training and evaluation; ``seed`` is the training
+    seed; ``workers`` evaluation processes run the suites."""
+
+    rounds: int = 3
+    ways: tuple = WAYS
+    levels: str = ",".join(DEFAULT_LEVELS)
+    preset: Preset | str | None = None
+    seed: int = 0
+    view: str = DEFAULT_VIEW
+    workers: int = 1
+    progress: bool = True
+
+    @property
+    def sizes(self) -> Preset:
+        return get_preset(self.preset)
+
+    def evaluation(self) -> EvalConfig:
+        return EvalConfig.from_preset(self.sizes, levels=self.levels, view=self.view, workers=self.workers,
+                                      progress=self.progress)
 
 
 def pooled(suite: dict, driver: str) -> dict:
@@ -50,7 +77,7 @@ def pooled(suite: dict, driver: str) -> dict:
 
 def round_point(suite: dict, driver: str) -> dict:
     """Mean time to failure and autonomy, with 95 % intervals, over every episode of the round."""
-    s = summarise(pooled(suite, driver))
+    s = summarise(pooled(suite, driver), ROUND_BOOTSTRAP)
     return {"ttf": s["mean_time_to_failure_s"], "autonomy": s["autonomy_percent"]}
 
 
@@ -74,18 +101,18 @@ def dagger_rollouts(out, checkpoint, frames: int, beta: float, seed: int, preset
     return out
 
 
-def _evaluate(models: dict, out: Path, preset, levels, view, workers, progress, log) -> dict:
-    return run_suite({k: model_spec(c) for k, c in models.items()}, levels, preset, out, view, workers, progress, log)
+ROUND_BOOTSTRAP = Bootstrap()
 
 
-def _train(data, kind, run_dir, preset, seed, progress, log) -> str:
+def _evaluate(models: dict, out: Path, config: IterationConfig, log) -> dict:
+    return run_suite({k: model_spec(c) for k, c in models.items()}, config.evaluation(), out, log)
+
+
+def _train(data, kind, run_dir, config: IterationConfig, log) -> str:
     """Train on round 0's data (split and capped as the pipeline did, so every round validates on
     the same frames) plus every frame the rounds added (all of them train)."""
-    config = TrainConfig.from_preset(preset, model=kind, seed=seed, split_folders=1)
-    return train_one(data, run_dir, config, progress, log)["checkpoint"]
-
-
-DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")
+    train = TrainConfig.from_preset(config.sizes, model=kind, seed=config.seed, split_folders=1)
+    return train_one(data, run_dir, train, config.progress, log)["checkpoint"]
 
 
 def iterations_folder(out: Path, levels, models) -> Path:
@@ -106,56 +133,56 @@ def _check_mix(data: Path, mix: dict) -> None:
                                "remove the folder to record the round again")
 
 
-def mix_round(root: Path, r: int, mix: dict, base_data, models: list, preset, seed, view, progress, log):
+def mix_round(root: Path, r: int, mix: dict, base_data, models: list, config: IterationConfig, log):
     """One round of the paper's way: collect with ``mix``, retrain every model on all data so far."""
     _check_mix(root / f"round-{r}" / "data", mix)
-    log(f"      mix round {r}: collect {preset.collect_frames // 2} frames with mix {mix}")
-    collect(root / f"round-{r}" / "data", frames=preset.collect_frames // 2, seed=MIX_SEED_BASE * r, mix=mix,
-            preset=preset, view=view, progress=progress)
+    frames = config.sizes.collect_frames // 2
+    log(f"      mix round {r}: collect {frames} frames with mix {mix}")
+    collect(root / f"round-{r}" / "data", frames=frames, seed=MIX_SEED_BASE * r, mix=mix,
+            preset=config.sizes, view=config.view, progress=config.progress)
     data = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
-    return {k: _train(data, k, root / f"round-{r}" / k, preset, seed, progress, log) for k in models}
+    return {k: _train(data, k, root / f"round-{r}" / k, config, log) for k in models}
 
 
-def dagger_round(root: Path, r: int, previous: dict, base_data, preset, seed, view, progress, log):
+def dagger_round(root: Path, r: int, previous: dict, base_data, config: IterationConfig, log):
     """One DAgger round: each model's rollouts labelled by the expert, aggregated, retrained."""
     out = {}
     for kind, ckpt in previous.items():
         beta = beta_schedule(r)
         log(f"      dagger round {r}: {kind} drives (beta {beta:g}), the expert labels")
-        dagger_rollouts(root / f"round-{r}" / f"{kind}-data", ckpt, preset.collect_steps // 2, beta,
-                        DAGGER_SEED_BASE + 1000 * (r - 1), preset, view, progress)
+        dagger_rollouts(root / f"round-{r}" / f"{kind}-data", ckpt, config.sizes.collect_steps // 2, beta,
+                        DAGGER_SEED_BASE + 1000 * (r - 1), config.sizes, config.view, config.progress)
         data = [base_data] + [root / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
-        out[kind] = _train(data, kind, root / f"round-{r}" / kind, preset, seed, progress, log)
+        out[kind] = _train(data, kind, root / f"round-{r}" / kind, config, log)
     return out
 
 
-def run_iterations(out, base_models: dict, rounds: int = 3, ways=WAYS, preset=None, levels="cruise,traffic,curves",
-                   seed: int = 0, view: str = DEFAULT_VIEW, workers: int = 1, progress: bool = True, log=print) -> dict:
+def run_iterations(out, base_models: dict, config: IterationConfig = IterationConfig(), log=print) -> dict:
     """Fig. 9 for both ways: ``base_models`` (kind -> round-0 checkpoint, trained on ``out/data``)."""
-    preset, out = get_preset(preset), Path(out)
+    out, levels = Path(out), config.levels
     root, base = iterations_folder(out, levels, base_models), out / "data"
     root.mkdir(parents=True, exist_ok=True)
     log(f"      round 0: the pipeline's models on {levels}")
-    suite0 = _evaluate(base_models, out, preset, levels, view, workers, progress, log)   # shares out/eval
-    history = {(w, k): [round_point(suite0, k)] for w in ways for k in base_models}
+    suite0 = _evaluate(base_models, out, config, log)   # shares out/eval
+    history = {(w, k): [round_point(suite0, k)] for w in config.ways for k in base_models}
     notes = []
     mix, models, suite = dict(DEFAULT_MIX), dict(base_models), suite0
-    for r in range(1, rounds + 1) if "mix" in ways else ():
+    for r in range(1, config.rounds + 1) if "mix" in config.ways else ():
         failures = {"collisions": sum(pooled(suite, k)["collisions"] for k in models),
                     "lane_departures": sum(pooled(suite, k)["lane_departures"] for k in models)}
         mix, why = propose_mix(failures, mix)
         notes.append(f"mix round {r}: {why}")
-        models = mix_round(root / "mix", r, mix, base, list(base_models), preset, seed, view, progress, log)
-        suite = _evaluate(models, root / "mix" / f"round-{r}", preset, levels, view, workers, progress, log)
+        models = mix_round(root / "mix", r, mix, base, list(base_models), config, log)
+        suite = _evaluate(models, root / "mix" / f"round-{r}", config, log)
         for k in models:
             history[("mix", k)].append(round_point(suite, k))
     models = dict(base_models)
-    for r in range(1, rounds + 1) if "dagger" in ways else ():
-        models = dagger_round(root / "dagger", r, models, base, preset, seed, view, progress, log)
-        suite = _evaluate(models, root / "dagger" / f"round-{r}", preset, levels, view, workers, progress, log)
+    for r in range(1, config.rounds + 1) if "dagger" in config.ways else ():
+        models = dagger_round(root / "dagger", r, models, base, config, log)
+        suite = _evaluate(models, root / "dagger" / f"round-{r}", config, log)
         for k in models:
             history[("dagger", k)].append(round_point(suite, k))
-    return write_fig9(root, history, notes, levels, preset)
+    return write_fig9(root, history, notes, levels, config.sizes)
 
 
 def write_fig9(root: Path, history: dict, notes: list, levels, preset) -> dict:
@@ -163,9 +190,9 @@ def write_fig9(root: Path, history: dict, notes: list, levels, preset) -> dict:
     fig = plot_iterations(history)
     fig.savefig(root / "fig9.png", dpi=90)
     pyplot().close(fig)
-    data = {f"{w}/{k}": [{m: {"estimate": p[m].estimate, "low": p[m].low, "high": p[m].high} for m in p}
-                         for p in pts] for (w, k), pts in history.items()}
-    atomic_write_json(root / "fig9.json", {"levels": levels, "preset": preset.name, "rounds": data, "notes": notes})
+    data = {f"{w}/{k}": [{m: p[m].to_dict() for m in p} for p in pts] for (w, k), pts in history.items()}
+    atomic_write_json(root / "fig9.json", {"levels": levels, "preset": preset.name, "rounds": data, "notes": notes,
+                                           "bootstrap": ROUND_BOOTSTRAP.to_dict()})
     lines = [f"# Fig. 9 over data iterations ({preset.name} preset; levels {levels})", "", "![fig9](fig9.png)", "",
              "| way | model | " + " | ".join(f"round {i}" for i in range(max(len(v) for v in history.values()))) + " |",
              "|---|---|" + "---|" * max(len(v) for v in history.values())]

@@ -7,25 +7,71 @@ ImageNet weights install with the course), VGG-19 (the paper's) whenever its wei
 """
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.dataset import open_dataset
-from ..evaluation.benchmark import CONSTANT, EXPERT, level_names, model_spec, run_suite
-from ..evaluation.metrics import finite_json
+from ..evaluation.benchmark import CONSTANT, EXPERT, model_spec, run_suite
+from ..evaluation.metrics import EvalConfig, finite_json
 from ..files import atomic_write_json, shown
 from ..learn.diagnose import diagnose_checkpoint
 from ..learn.train import TrainConfig, prepare_indices
 from ..learn.train_one import train_one
 from ..learn.weights import cache_path
-from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
+from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, get_preset
 from ..record.collect import collect
 from ..report.figures import display_name
-from ..report.run_report import first_traces, write_report
+from ..report.run_report import write_report
+from ..sim.scenarios import level_names
+from .iterations import WAYS, IterationConfig, run_iterations
 
 MODEL_ORDER = ("pilotnet", "efficientnet_lite0", "vgg19")
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """One run of ``e2e-course pipeline`` (the README's main job).
+
+    ``preset`` sizes every stage; ``seed`` seeds the recording and the training; VGG-19 trains with
+    its ImageNet ``weights`` (default: torchvision's cache) or, when ``allow_random_init``, with
+    random filters; ``gain`` and ``cap`` are the paper's inference rule on the benchmark ``levels``,
+    run by ``workers`` processes (None: one per CPU core, at most 4); ``iterations`` rounds of
+    each of ``ways`` then improve the data, scored on ``iteration_levels``."""
+
+    preset: Preset | str | None = None
+    seed: int = 0
+    weights: str | None = None
+    allow_random_init: bool = False
+    gain: float = STEERING_GAIN
+    cap: float = THROTTLE_CAP
+    levels: str = "standard"
+    view: str = DEFAULT_VIEW
+    workers: int | None = None
+    iterations: int = 0
+    ways: tuple = WAYS
+    iteration_levels: str = "cruise,traffic,curves"
+    progress: bool = True
+
+    @property
+    def sizes(self) -> Preset:
+        return get_preset(self.preset)
+
+    @property
+    def worker_count(self) -> int:
+        return self.workers or min(os.cpu_count() or 1, 4)
+
+    def evaluation(self) -> EvalConfig:
+        return EvalConfig.from_preset(self.sizes, levels=self.levels, gain=self.gain, cap=self.cap, view=self.view,
+                                      workers=self.worker_count, progress=self.progress)
+
+    def iteration(self) -> IterationConfig:
+        return IterationConfig(rounds=self.iterations, ways=self.ways, levels=self.iteration_levels,
+                               preset=self.sizes, seed=self.seed, view=self.view, workers=self.worker_count,
+                               progress=self.progress)
 
 
 def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, list]:
@@ -57,32 +103,27 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
     return {kind: diagnose_checkpoint(t["checkpoint"], ds, val_idx) for kind, t in training.items()}
 
 
-def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, allow_random_init: bool = False,
-                 gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, levels="standard",
-                 view: str = DEFAULT_VIEW, workers: int | None = None, iterations: int = 0, ways=("mix", "dagger"),
-                 iteration_levels="cruise,traffic,curves", progress: bool = True, log=print) -> dict:
-    """Run (or resume) every stage; returns the combined results and writes ``out/report.md``.
-    ``workers``: evaluation processes (default: one per CPU core, at most 4)."""
-    import os
-    workers = workers or min(os.cpu_count() or 1, 4)
-    p, out = get_preset(preset), Path(out)
+def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(), log=print) -> dict:
+    """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
+    p, out, view, seed = config.sizes, Path(out), config.view, config.seed
     out.mkdir(parents=True, exist_ok=True)
     log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
-    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=progress)
+    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=config.progress)
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
-    kinds, notes = plan_models(weights, allow_random_init)
+    kinds, notes = plan_models(config.weights, config.allow_random_init)
     for note in notes:
         log("      NOTE: " + note)
     training = {k: train_one(out / "data", out / k, TrainConfig.from_preset(
-                    p, model=k, seed=seed, weights=weights if k == "vgg19" else None,
-                    allow_random_init=allow_random_init), progress, log) for k in kinds}
+                    p, model=k, seed=seed, weights=config.weights if k == "vgg19" else None,
+                    allow_random_init=config.allow_random_init), config.progress, log) for k in kinds}
     labels = {k: display_name(k, t["pretrained"]) for k, t in training.items()}
-    names = level_names(levels)
+    evaluation = config.evaluation()
+    names = level_names(evaluation.levels)
     log(f"[3/5] benchmark: {len(training) + 2} drivers x {len(names)} levels ({', '.join(names)}), "
-        f"{p.eval_episodes} episodes of {p.eval_seconds:g} s each")
-    drivers = {k: model_spec(t["checkpoint"], gain, throttle_cap) for k, t in training.items()}
+        f"{evaluation.episodes} episodes of {evaluation.seconds:g} s each")
+    drivers = {k: model_spec(t["checkpoint"], evaluation.gain, evaluation.cap) for k, t in training.items()}
     drivers.update(expert=EXPERT, constant=CONSTANT)
-    suite = run_suite(drivers, names, p, out, view, workers, progress, log)
+    suite = run_suite(drivers, evaluation, out, log)
     log("[4/5] diagnose the models' steering on validation frames")
     diag = diagnostics(out / "data", training, p, seed)
     combined = {"preset": p.name, "view": view, "suite": suite, "training": training, "notes": notes,
@@ -90,17 +131,14 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     atomic_write_json(out / "metrics.json", finite_json(_without_traces(combined)))
     log("[5/5] report")
     info = {"preset": p.name, "view": view, "frames": c.frames, "episodes": c.episodes, "data": "data",
-            "eval_episodes": p.eval_episodes, "eval_seconds": p.eval_seconds, "gain": gain, "cap": throttle_cap,
-            "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}
-    histories = {k: t["history"] for k, t in training.items()}
-    report = write_report(out, info, training, histories, suite, first_traces(suite), diag, notes, labels)
+            "eval_episodes": evaluation.episodes, "eval_seconds": evaluation.seconds, "gain": evaluation.gain,
+            "cap": evaluation.cap, "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}
+    report = write_report(out, info, training, suite, diag, notes, labels)
     log(f"      {shown(report)}")
-    if iterations:
-        from .iterations import run_iterations
-        log(f"[+] Fig. 9 over {iterations} rounds of data iteration ({', '.join(ways)})")
+    if config.iterations:
+        log(f"[+] Fig. 9 over {config.iterations} rounds of data iteration ({', '.join(config.ways)})")
         base = {k: t["checkpoint"] for k, t in training.items() if k != "vgg19"}
-        combined["iterations"] = run_iterations(out, base, iterations, ways, p, iteration_levels, seed, view,
-                                                workers, progress, log)
+        combined["iterations"] = run_iterations(out, base, config.iteration(), log)
         log(f"      {shown(out)}/iterations*/report.md")
     return combined
 

@@ -177,35 +177,35 @@ class ClassMapObserver(Observer):
             self._pending = self._render()
 
 
+EXPERT_DRIVE_EPISODES = 8      # drive_expert stops after this many episodes, whatever it has
+
+
 def drive_expert(seed: int = 0, per_strategy: int = 8, every: int = 5, mix=None, scenario: dict | None = None,
-                 preset=None, shift_m: float = 0.0, max_episodes: int = 8, view: str = "dashcam",
-                 backend=None) -> FrameSet:
+                 preset=None, shift_m: float = 0.0, view: str = "dashcam") -> FrameSet:
     """Frames of the scripted expert's drive, with class maps on the dashcam (notebook 06,
     ``e2e-course explain --seed``): the expert (its default 45/20/35 mix) drives the highway
     backend from ``seed`` on, and every ``every``-th frame is kept, with the class map the view
     renders for it, until each of lane keeping, recovery and braking has ``per_strategy`` frames.
 
     Episodes last the preset's collection episode and cycle through the start lanes; at most
-    ``max_episodes`` are driven, so a strategy the mix leaves out ends the drive with fewer frames.
+    :data:`EXPERT_DRIVE_EPISODES` are driven, so a strategy the mix leaves out ends the drive with
+    fewer frames.
     """
     p = get_preset(preset)
     mix = parse_mix(mix)
     wanted = {g: per_strategy for g in GROUPS if mix[g] > 0}
-    own = backend is None
-    backend = backend or make_backend("highway", scenario={"vehicles_count": p.vehicles_count, **(scenario or {})},
-                                      view=view)
+    backend = make_backend("highway", scenario={"vehicles_count": p.vehicles_count, **(scenario or {})}, view=view)
     try:
         observer = ClassMapObserver(backend.task.view, wanted, every, shift_m)
         driver = ExpertDriver(mix=mix, seed=seed)
-        for episode in range(max_episodes):
+        for episode in range(EXPERT_DRIVE_EPISODES):
             backend.start_lane = episode % backend.lanes_count
             run_episode(backend, driver, [observer], seed=seed + episode, episode=episode,
                         duration=p.episode_seconds, on_failure="stop", should_stop=lambda: observer.done)
             if observer.done:
                 break
     finally:
-        if own:
-            backend.close()
+        backend.close()
     if not observer.rows:
         raise ExplainError(f"the expert's drive from seed {seed} kept no frame (every={every})")
     frames, maps, shifted, groups, labels = zip(*observer.rows)

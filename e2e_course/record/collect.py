@@ -15,8 +15,9 @@ from ..drive.backends import make_backend
 from ..drive.drivers.expert import WHEELBASE, ExpertDriver, parse_mix
 from ..drive.loop import Observer, run_episode
 from ..files import atomic_write_json
-from ..presets import CONDITIONS, DEFAULT_VIEW, get_preset
+from ..presets import DEFAULT_VIEW, get_preset
 from ..sim.env import STEERING_RANGE
+from ..sim.scenarios import CONDITIONS
 from .recorder import DatasetRecorder
 from .recorder_process import ProcessRecorder
 

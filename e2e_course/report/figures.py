@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..evaluation.stats import summarise
+from ..evaluation.stats import intervals_of
 from ..learn.models import DISPLAY_NAMES
 from ..plotting import pyplot
 
@@ -62,7 +62,8 @@ def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labe
 
 
 def plot_suite(suite: dict, labels: dict | None = None, axes=None):
-    """Median time to failure and autonomy per level and driver, with 95 % bootstrap intervals."""
+    """Median time to failure and autonomy per level and driver, with the 95 % bootstrap intervals
+    the results state."""
     plt = pyplot()
     levels = list(suite["levels"])
     drivers = list(next(iter(suite["levels"].values()))["drivers"])
@@ -71,7 +72,7 @@ def plot_suite(suite: dict, labels: dict | None = None, axes=None):
     width, labels = 0.8 / max(len(drivers), 1), labels or {}
     for k, name in enumerate(drivers):
         for ax, key in zip(axes, ("median_time_to_failure_s", "autonomy_percent")):
-            ivs = [summarise(suite["levels"][lv]["drivers"][name])[key] for lv in levels]
+            ivs = [intervals_of(suite["levels"][lv]["drivers"][name], f"{lv}/{name}")[key] for lv in levels]
             est = np.array([i.estimate for i in ivs])
             err = np.array([[i.estimate - i.low for i in ivs], [i.high - i.estimate for i in ivs]])
             ax.bar(np.arange(len(levels)) + k * width, est, width, yerr=err, capsize=2, color=COLOURS.get(name),

@@ -1,7 +1,8 @@
 """The Markdown report of a pipeline run, its figures as PNGs beside it (notebook 04 shows the same).
 
-Every closed-loop number comes with its 95 % bootstrap interval over episodes, and differences
-between drivers are stated as measured or not (:mod:`e2e_course.evaluation.stats`).
+Every closed-loop number comes with its 95 % bootstrap interval over episodes, read from the
+results the benchmark wrote, and differences between drivers are stated as measured or not
+(:mod:`e2e_course.evaluation.stats`).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluation.stats import compare_runs, summarise
+from ..evaluation.stats import compare_runs, intervals_of
 from ..files import atomic_write_text
 from .figures import display_name, plot_loss_curves, plot_steering_bias, plot_suite, plot_traces, pyplot
 
@@ -26,7 +27,7 @@ def suite_table(suite: dict, labels: dict | None = None) -> str:
             "|---|---|---|---|---|---|---|---|"]
     for level, res in suite["levels"].items():
         for name, m in res["drivers"].items():
-            s = summarise(m)
+            s = intervals_of(m, f"{level or 'evaluation'}/{name}")
             kinds = ", ".join(f"{k} {n}" for k, n in m.get("failure_kinds", {}).items()) or "-"
             rows.append(f"| {level} | {labels.get(name, display_name(name))} | {_fmt(s['median_time_to_failure_s'])} | "
                         f"{_fmt(s['mean_time_to_failure_s'])} | {_fmt(s['autonomy_percent'])} | {m['collisions']} | "
@@ -80,10 +81,13 @@ def _save(out: Path, name: str, fig) -> str:
     return name
 
 
-def write_report(out, info: dict, training: dict, histories: dict, suite: dict, traces: dict,
-                 diagnostics: dict, notes: list, labels: dict) -> Path:
-    """``out/report.md`` with its figures (PNG) beside it."""
+def write_report(out, info: dict, training: dict, suite: dict, diagnostics: dict, notes: list,
+                 labels: dict) -> Path:
+    """``out/report.md`` with its figures (PNG) beside it: ``training`` (kind -> what ``train_one``
+    returned, its history included), the benchmark ``suite`` (its first cruise traces drawn)."""
     out = Path(out)
+    histories = {k: t["history"] for k, t in training.items() if "history" in t}
+    traces = first_traces(suite) if suite else {}
     lines = [f"# e2e_course pipeline report ({info['preset']} preset, {info['view']} view)", "",
              f"Dataset: {info['frames']} frames in {info['episodes']} expert episodes (`{info['data']}`). "
              f"Evaluation: {info['eval_episodes']} held-out episodes of {info['eval_seconds']:g} s per level, "

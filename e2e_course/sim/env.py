@@ -32,7 +32,8 @@ from highway_env.road.lane import CircularLane, SineLane, StraightLane
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..presets import DEFAULT_VIEW
-from .road import CourseHighwayEnv, check_scenario
+from .road import CourseHighwayEnv
+from .scenarios import check_scenario
 from .views import ViewError, make_view
 
 ENV_ID = "e2e_course/Highway-v0"
@@ -116,7 +117,7 @@ def skip_observation(sim) -> None:
 
 class CourseEnv(gym.Env):
     """The course's task (see the module docstring). ``scenario``: settings checked by
-    :func:`~e2e_course.sim.road.check_scenario`; ``view``: see :mod:`e2e_course.sim.views`;
+    :func:`~e2e_course.sim.scenarios.check_scenario`; ``view``: see :mod:`e2e_course.sim.views`;
     ``frames=False`` returns black frames (for tests that only need the status);
     ``frames="process"`` draws dashcam frames in a second process and returns them pending
     (:mod:`e2e_course.sim.render_process`; ``collect(render_process=True)``)."""

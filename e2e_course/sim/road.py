@@ -7,12 +7,12 @@ highway radii (600-900 m by default); heading stays within +-25 deg of the x axi
 a cheap spatial index for lane look-ups. Traffic is kept alive around the ego: vehicles far
 behind or ahead are removed and new ones appear out of sight ahead (mostly slower, so the ego
 catches up and must brake) and behind (faster, overtaking), so a drive of many minutes stays
-in traffic. Every user-facing setting is listed, with its type and range, in :data:`SETTINGS`.
+in traffic. Every user-facing setting is listed, with its type and range, in
+:data:`~e2e_course.sim.scenarios.SETTINGS`.
 """
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
 
 import numpy as np
 from highway_env import utils
@@ -22,115 +22,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.objects import Landmark
 
-from ..errors import CourseError
-
-
-class ScenarioError(CourseError, ValueError):
-    """A scenario setting with an unknown name, a wrong type or a value out of range."""
-
-
-@dataclass(frozen=True)
-class Setting:
-    """One scenario setting: its type, allowed range (or choices) and what it means."""
-
-    kind: str                  # "int", "float", "bool", "pair" (two floats), "choice"
-    lo: float | None = None
-    hi: float | None = None
-    doc: str = ""
-    choices: tuple = ()
-    optional: bool = False     # None allowed
-
-
-SETTINGS: dict[str, Setting] = {
-    "lanes_count": Setting("int", 1, 8, "lanes on the road"),
-    "lane_width": Setting("float", 2.5, 6.0, "m per lane"),
-    "vehicles_count": Setting("int", 0, 60, "traffic vehicles kept around the ego"),
-    "traffic_speed": Setting("pair", 5.0, 40.0, "[low, high] m/s of the traffic ahead"),
-    "ego_speed": Setting("float", 0.0, 40.0, "m/s of the ego at the start"),
-    "curves": Setting("bool", doc="false: one long straight road"),
-    "curve_radius_scale": Setting("float", 0.3, 3.0, "multiplies every curve radius (0.5: 300-450 m)"),
-    "s_bends": Setting("bool", doc="add left-right-left S-bends to every cycle of the course"),
-    "course_cycles": Setting("int", 1, 20, "repetitions of the course's curve cycle (3.5 km each)"),
-    "cut_in_rate": Setting("float", 0.0, 12.0, "per minute: a car in a neighbour lane cuts in ahead of the ego"),
-    "initial_lane_id": Setting("int", 0, 7, "start lane (null: from the seed)", optional=True),
-    "start_station": Setting("float", 0.0, 1e6, "m along the course at the start (null: from the seed)",
-                             optional=True),
-    "duration": Setting("float", 1.0, 36_000.0, "simulated s before the episode is truncated"),
-    "simulation_frequency": Setting("int", 5, 60, "physics steps per simulated s"),
-    "policy_frequency": Setting("int", 5, 60, "must equal simulation_frequency: one label per frame"),
-    "control_hz": Setting("float", 1.0, 60.0, "how often the driver's command is taken (null: every step)",
-                          optional=True),
-    "latency_steps": Setting("int", 0, 10, "steps between a frame and its command reaching the car"),
-    "lighting": Setting("choice", doc="dashcam light", choices=("day", "dusk", "overcast", "night")),
-    "shadows": Setting("float", 0.0, 1.0, "dashcam: density of shadows across the road (0: none)"),
-}
-
-
-def _check_value(name: str, value, s: Setting, where: str):
-    rng = f"in [{s.lo:g}, {s.hi:g}]" if s.lo is not None else ""
-    if value is None:
-        if s.optional:
-            return None
-        raise ScenarioError(f"{where}: {name} cannot be null ({s.doc})")
-    if s.kind == "bool":
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: {name} must be true or false, got {value!r}")
-        return value
-    if s.kind == "choice":
-        if value not in s.choices:
-            raise ScenarioError(f"{where}: {name} must be one of {', '.join(s.choices)}, got {value!r}")
-        return value
-    if s.kind == "pair":
-        ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        if not ok or not (s.lo <= value[0] <= value[1] <= s.hi):
-            raise ScenarioError(f"{where}: {name} must be [low, high] with {s.lo:g} <= low <= high <= {s.hi:g}"
-                                f" ({s.doc}), got {value!r}")
-        return [float(value[0]), float(value[1])]
-    number = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-    if not number or (s.kind == "int" and int(value) != value):
-        raise ScenarioError(f"{where}: {name} must be a{'' if s.kind == 'float' else ' whole'} number {rng} "
-                            f"({s.doc}), got {value!r}")
-    if not s.lo <= value <= s.hi:
-        raise ScenarioError(f"{where}: {name} must be {rng} ({s.doc}), got {value!r}")
-    return int(value) if s.kind == "int" else float(value)
-
-
-def check_scenario(config: dict | None, where: str = "scenario config") -> dict:
-    """``config`` with every setting checked against :data:`SETTINGS` (name, type, range, and the
-    rules between settings); raises :class:`ScenarioError` naming the setting and its range."""
-    if config is None:
-        return {}
-    if not isinstance(config, dict):
-        raise ScenarioError(f"{where}: expected an object of scenario settings, got {type(config).__name__}")
-    out = {}
-    for name, value in config.items():
-        if name not in SETTINGS:
-            near = [k for k in SETTINGS if k.split("_")[0] in name or name.split("_")[0] in k][:4]
-            raise ScenarioError(f"{where}: unknown setting {name!r}" + (f" (did you mean {near}?)" if near else "")
-                                + f"; known: {', '.join(SETTINGS)}")
-        out[name] = _check_value(name, value, SETTINGS[name], where)
-    lanes = out.get("lanes_count", 4)
-    if out.get("initial_lane_id") is not None and out["initial_lane_id"] >= lanes:
-        raise ScenarioError(f"{where}: initial_lane_id must be in [0, {lanes - 1}] for {lanes} lanes, "
-                            f"got {out['initial_lane_id']}")
-    sim, pol = out.get("simulation_frequency", 15), out.get("policy_frequency", out.get("simulation_frequency", 15))
-    if sim != pol:
-        raise ScenarioError(f"{where}: policy_frequency ({pol}) must equal simulation_frequency ({sim}): "
-                            "one label per frame")
-    if out.get("control_hz") is not None and out["control_hz"] > sim:
-        raise ScenarioError(f"{where}: control_hz must be at most simulation_frequency ({sim}), "
-                            f"got {out['control_hz']:g}")
-    return out
-
-
-def describe_settings() -> str:
-    """The settings table as Markdown (README and notebook 04 show it)."""
-    rows = ["| setting | type | range | meaning |", "|---|---|---|---|"]
-    for name, s in SETTINGS.items():
-        rng = f"{s.lo:g} .. {s.hi:g}" if s.lo is not None else ", ".join(s.choices)
-        rows.append(f"| `{name}` | {s.kind}{' or null' if s.optional else ''} | {rng} | {s.doc} |")
-    return "\n".join(rows)
+from .scenarios import SIMULATION_HZ
 
 # One cycle of the course: ("S", length m) or ("R"/"L", radius m, turn deg). Heading stays in +-25 deg.
 COURSE_CYCLE = (("S", 500), ("R", 700, 25), ("S", 300), ("L", 800, 50), ("S", 400),
@@ -301,8 +193,8 @@ class CourseHighwayEnv(HighwayEnv):
             "initial_lane_id": None,
             "start_station": None,             # m along the course; None: drawn from the seed
             "duration": 120,
-            "simulation_frequency": 15,
-            "policy_frequency": 15,
+            "simulation_frequency": SIMULATION_HZ,
+            "policy_frequency": SIMULATION_HZ,
             "screen_width": 480, "screen_height": 460, "scaling": 6.0,
             "centering_position": [0.3125, 0.5],
         })

@@ -19,7 +19,7 @@ from .base import DrivingStatus, Observation
 
 class HighwayBackend:
     """The embedded default world. ``scenario``: settings of
-    :data:`~e2e_course.sim.road.SETTINGS` (lanes, traffic, curves, duration, lag, lighting);
+    :data:`~e2e_course.sim.scenarios.SETTINGS` (lanes, traffic, curves, duration, lag, lighting);
     ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames;
     ``render="process"`` for dashcam frames drawn in a second process, returned pending
     (:mod:`e2e_course.sim.render_process`)."""

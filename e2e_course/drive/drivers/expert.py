@@ -21,6 +21,7 @@ from ...controls import Controls
 from ...errors import CourseError
 from ...presets import DEFAULT_MIX
 from ...sim.env import throttle_for_acceleration
+from ...sim.scenarios import SIMULATION_HZ
 from ..backends.base import Observation
 from .base import Driver, DriverOutput
 
@@ -76,11 +77,13 @@ class ExpertDriver(Driver):
         self.rng = np.random.default_rng(seed)
         self.frames = {k: 0 for k in self.mix}
         self.backend = None
+        self.hz = float(SIMULATION_HZ)        # steps per simulated s: the backend's, once reset with one
         self._new_episode()
 
     # -- episode and segment bookkeeping -----------------------------------------------------
     def reset(self, seed=None, backend=None) -> None:
         self.backend = backend
+        self.hz = float(getattr(backend, "fps", None) or SIMULATION_HZ)
         if seed is not None:
             self.rng = np.random.default_rng([seed, 7])
         self._new_episode()
@@ -168,7 +171,7 @@ class ExpertDriver(Driver):
         elif self.strategy == "braking":
             if self.phase == "close":      # drive up to it, ignoring it until the braking point
                 speed_wanted, headway = self.cruise + 4.0, None
-                if int(t * 15) % 15 == 0:
+                if int(t * self.hz) % round(self.hz) == 0:      # once per simulated second
                     self._ensure_target(s)
                 closing = s.speed - (s.front_speed if s.front_speed is not None else s.speed)
                 if s.front_gap is not None and s.front_gap < max(12.0, 0.8 * s.speed) + max(closing, 0) ** 2 / 8:
@@ -178,7 +181,7 @@ class ExpertDriver(Driver):
                 if s.front_speed is None or s.speed <= s.front_speed + 0.3:
                     self.until = min(self.until, t + 0.5)       # matched its speed: segment over
 
-        dt = 1.0 / 15.0
+        dt = 1.0 / self.hz
         max_step = self.steer_rate * dt
         self.noise += -self.noise * dt + self.noise_sigma * math.sqrt(2 * dt) * self.rng.standard_normal()
         self.steer += clamp(wanted_steer - self.steer, -max_step, max_step)
