@@ -35,7 +35,7 @@ from e2e_course.report.figures import display_name
 from e2e_course.drive.loop import run_episode
 from e2e_course.learn.models import MODEL_KINDS, build_model, is_transfer
 from e2e_course.data.preprocess import preprocess
-from e2e_course.presets import EVAL_SEED_BASE
+from e2e_course.sim.scenarios import EVAL_SEED_BASE
 from e2e_course.learn.train import preprocess_for
 
 

@@ -83,7 +83,7 @@ def drive_loops(checkpoint, steps: int, rounds: int, vehicles: int = 20) -> None
     from e2e_course.drive.backends.highway import HighwayBackend
     from e2e_course.drive.drivers.model import ModelDriver
     from e2e_course.drive.loop import run_episode
-    from e2e_course.presets import EVAL_SEED_BASE
+    from e2e_course.sim.scenarios import EVAL_SEED_BASE
     from e2e_course.explain.maps import Explainer
     from e2e_course.drive.video import VideoObserver
     backend = HighwayBackend(scenario={"vehicles_count": vehicles, "duration": 10_000}, view="dashcam")

@@ -20,6 +20,7 @@ import argparse
 
 def main() -> None:
     from e2e_course.evaluation.benchmark import model_spec, run_suite
+    from e2e_course.evaluation.metrics import EvalConfig
     from e2e_course.record.collect import collect
     from e2e_course.notebook import run_folder
     from e2e_course.learn.train import TrainConfig
@@ -45,8 +46,8 @@ def main() -> None:
         collect(data[side], frames=p.collect_steps * (3 if cameras else 1), seed=0, preset=p,
                 side_cameras=cameras, progress=False)
     models = {k: train_one(data[k], runs[k], TrainConfig.from_preset(p, model="pilotnet"), progress=False, log=quiet) for k in data}
-    suite = run_suite({k: model_spec(m["checkpoint"]) for k, m in models.items()}, a.levels, p, root,
-                      workers=a.workers, progress=False, log=quiet)
+    config = EvalConfig.from_preset(p, levels=a.levels, workers=a.workers, progress=False)
+    suite = run_suite({k: model_spec(m["checkpoint"]) for k, m in models.items()}, config, root, log=quiet)
     labels = {"without": "PilotNet, centre camera", "with": f"PilotNet, side cameras at {offset:g} m"}
     print(f"{p.name} preset, {p.collect_steps} expert steps each, best validation loss: without "
           f"{models['without']['best_val_loss']:.4f}, with {models['with']['best_val_loss']:.4f} "

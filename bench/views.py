@@ -26,9 +26,8 @@ def run_view(view: str, preset, out: Path) -> dict:
     from e2e_course.drive.backends import make_backend
     from e2e_course.record.collect import collect
     from e2e_course.drive.drivers.model import ModelDriver
-    from e2e_course.evaluation.metrics import evaluate, finite_json
+    from e2e_course.evaluation.metrics import EvalConfig, evaluate, finite_json
     from e2e_course.files import atomic_write_json
-    from e2e_course.presets import EVAL_SEED_BASE
     from e2e_course.learn.train import load_history, train
     done = out / view / "result.json"
     if done.is_file():
@@ -42,8 +41,7 @@ def run_view(view: str, preset, out: Path) -> dict:
               log=None)
     backend = make_backend("highway", view=view,
                            scenario={"vehicles_count": preset.vehicles_count, "duration": preset.eval_seconds + 5})
-    m = evaluate(ModelDriver(r.best_checkpoint), backend, episodes=preset.eval_episodes, seed=EVAL_SEED_BASE,
-                 duration=preset.eval_seconds, progress=False)
+    m = evaluate(ModelDriver(r.best_checkpoint), backend, EvalConfig.from_preset(preset, view=view, progress=False))
     result = {"view": view, "frames": c.frames, "collect_seconds": collect_s, "best_epoch": r.best_epoch,
               "best_val_loss": r.best_val_loss, "epochs": len(load_history(run)), "metrics": m}
     atomic_write_json(done, finite_json(result))
@@ -62,16 +60,14 @@ def reuse_dashcam(run: Path, side: Path) -> None:
 
 
 def table(results: list, preset) -> str:
-    from e2e_course.evaluation.stats import autonomy_interval
+    from e2e_course.evaluation.stats import intervals_of
     head = ("| view | frames | best val MSE (epoch) | median TTF (s) | autonomy % [95 % CI] | collisions | "
             "departures | mean abs lateral (m) | loop FPS |")
     rows = [f"Preset {preset.name}: {preset.eval_episodes} held-out episodes of {preset.eval_seconds:g} s", "",
             head, "|" + "---|" * 9]
     for r in results:
         m = r["metrics"]
-        eps = m["per_episode"]
-        ci = autonomy_interval([e["collisions"] + e["lane_departures"] + e["driver_failures"] for e in eps],
-                               [e["duration_s"] for e in eps])
+        ci = intervals_of(m, r["view"])["autonomy_percent"]
         rows.append(f"| {r['view']} | {r['frames']} | {r['best_val_loss']:.4f} ({r['best_epoch']}) | "
                     f"{m['median_time_to_failure_s']:.0f} | {m['autonomy_percent']:.1f} [{ci.low:.1f}, {ci.high:.1f}] | "
                     f"{m['collisions']} | {m['lane_departures']} | {m['mean_abs_lateral_offset_m']:.2f} | {m['fps']:.0f} |")

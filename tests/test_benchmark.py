@@ -69,7 +69,9 @@ def test_each_result_file_states_its_intervals_and_older_files_are_redone(tmp_pa
     logs = []
     again = run_suite({"constant": CONSTANT}, tiny, tmp_path, log=logs.append)
     assert not logs and "intervals" in json.loads(path.read_text())       # an older result is evaluated again
-    assert again["levels"]["cruise"]["drivers"]["constant"]["per_episode"] == saved["per_episode"]
+    timed = ("fps", "latency_ms_p50", "latency_ms_p95")        # wall-clock: the rest is the same drive again
+    assert [{k: v for k, v in e.items() if k not in timed} for e in again["levels"]["cruise"]["drivers"]["constant"]
+            ["per_episode"]] == [{k: v for k, v in e.items() if k not in timed} for e in saved["per_episode"]]
 
 
 def test_scenarios_are_one_table_of_named_overrides():
