@@ -1,6 +1,8 @@
 """evaluate --suite and compare: paired differences on the same seeds, refused across levels or seeds."""
 import json
 
+import pytest
+
 from e2e_course.cli import main
 
 
@@ -49,3 +51,31 @@ def test_compare_reads_a_run_folders_one_driver_results(tmp_path, capsys):
     (tmp_path / "empty.json").write_text(json.dumps({"levels": {"cruise": {"drivers": {}}}}))
     assert main(["compare", str(tmp_path / "empty.json"), str(expert)]) == 2
     assert "holds no driver's result" in capsys.readouterr().err
+
+
+def _result(ttf, level="cruise"):
+    """A results file's driver entry, made by the real aggregate (intervals included)."""
+    from test_evaluate import trace
+
+    from e2e_course.drive.loop import EpisodeSummary
+    from e2e_course.evaluation.metrics import aggregate, episode_metrics, finite_json
+    rows = [episode_metrics(EpisodeSummary(k, 10_000 + k, steps=600, time=60.0, collisions=int(t < 60),
+                                           failure_times=[t] if t < 60 else [], wall_seconds=1.0, driver_ms=[1.0]),
+                            trace([0.1], [25])) for k, t in enumerate(ttf)]
+    return {**json.loads(json.dumps(finite_json(aggregate(rows)))), "level": level}
+
+
+def test_the_report_and_compare_show_the_intervals_the_files_state(tmp_path, capsys):
+    from e2e_course.report.run_report import suite_table
+    a, b = _result([60, 60, 30, 45]), _result([60, 60, 60, 50])
+    b["intervals"]["autonomy_percent"].update(estimate=97.5, low=91.25, high=99.75)    # what the file states
+    table = suite_table({"levels": {"cruise": {"drivers": {"a": a, "b": b}}}})
+    assert "97.5 [91.2, 99.8]" in table                                              # shown, not recomputed
+    (tmp_path / "a.json").write_text(json.dumps(a))
+    (tmp_path / "b.json").write_text(json.dumps(b))
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
+    assert "autonomy over the level, b: 97.5 % [91.2, 99.8]" in capsys.readouterr().out
+    del b["intervals"]
+    from e2e_course.evaluation.stats import StatsError
+    with pytest.raises(StatsError, match="states no interval for .*evaluate it again"):
+        suite_table({"levels": {"cruise": {"drivers": {"b": b}}}})

@@ -3,12 +3,11 @@ in 60 s give 70 % autonomy per episode, in the aggregate, in the statistics and 
 import json
 
 import pytest
+from test_evaluate import trace
 
 from e2e_course.drive.loop import FAILURE_COUNTS, EpisodeSummary, autonomy_percent, run_episode
 from e2e_course.evaluation.metrics import aggregate, episode_metrics, finite_json
 from e2e_course.evaluation.stats import Bootstrap, compare_runs, intervals_of, summarise
-
-from test_evaluate import trace
 
 FAST = Bootstrap(resamples=2000)
 
@@ -47,6 +46,7 @@ def test_every_kind_of_failure_counts_once():
 
 def test_a_takeover_in_the_loop_is_a_failure_without_a_reset():
     from fakes import DriftBackend
+
     from e2e_course.drive.drivers import ConstantDriver
 
     class TakeoverBackend(DriftBackend):

@@ -105,16 +105,16 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
 
 def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(), log=print) -> dict:
     """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
-    p, out, view, seed = config.sizes, Path(out), config.view, config.seed
+    sizes, out, view, seed = config.sizes, Path(out), config.view, config.seed
     out.mkdir(parents=True, exist_ok=True)
-    log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
-    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=config.progress)
-    log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
+    log(f"[1/5] collect {sizes.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
+    recorded = collect(out / "data", frames=sizes.collect_frames, seed=seed, preset=sizes, view=view, progress=config.progress)
+    log(f"      {recorded.frames} frames, {recorded.episodes} episodes, mix {recorded.per_strategy}")
     kinds, notes = plan_models(config.weights, config.allow_random_init)
     for note in notes:
         log("      NOTE: " + note)
     training = {k: train_one(out / "data", out / k, TrainConfig.from_preset(
-                    p, model=k, seed=seed, weights=config.weights if k == "vgg19" else None,
+                    sizes, model=k, seed=seed, weights=config.weights if k == "vgg19" else None,
                     allow_random_init=config.allow_random_init), config.progress, log) for k in kinds}
     labels = {k: display_name(k, t["pretrained"]) for k, t in training.items()}
     evaluation = config.evaluation()
@@ -125,14 +125,14 @@ def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(),
     drivers.update(expert=EXPERT, constant=CONSTANT)
     suite = run_suite(drivers, evaluation, out, log)
     log("[4/5] diagnose the models' steering on validation frames")
-    diag = diagnostics(out / "data", training, p, seed)
-    combined = {"preset": p.name, "view": view, "suite": suite, "training": training, "notes": notes,
+    diag = diagnostics(out / "data", training, sizes, seed)
+    combined = {"preset": sizes.name, "view": view, "suite": suite, "training": training, "notes": notes,
                 "diagnostics": {k: {kk: v for kk, v in d.items() if not kk.endswith("_steering")} for k, d in diag.items()}}
     atomic_write_json(out / "metrics.json", finite_json(_without_traces(combined)))
     log("[5/5] report")
-    info = {"preset": p.name, "view": view, "frames": c.frames, "episodes": c.episodes, "data": "data",
+    info = {"preset": sizes.name, "view": view, "frames": recorded.frames, "episodes": recorded.episodes, "data": "data",
             "eval_episodes": evaluation.episodes, "eval_seconds": evaluation.seconds, "gain": evaluation.gain,
-            "cap": evaluation.cap, "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), p, seed)}
+            "cap": evaluation.cap, "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), sizes, seed)}
     report = write_report(out, info, training, suite, diag, notes, labels)
     log(f"      {shown(report)}")
     if config.iterations:
