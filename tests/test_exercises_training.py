@@ -97,7 +97,7 @@ def eval_json(run, level, name, ttf, seeds=None):
     seeds = seeds or list(range(10_000, 10_000 + len(ttf)))
     rows = [{"seed": s, "time_to_failure_s": t, "failed": t < 10, "duration_s": 10.0,
              "autonomy_percent": 100.0 if t >= 10 else 40.0, "collisions": 0, "lane_departures": int(t < 10),
-             "driver_failures": 0} for s, t in zip(seeds, ttf)]
+             "driver_failures": 0, "interventions": 0, "failures": int(t < 10)} for s, t in zip(seeds, ttf)]
     path = run / "eval" / level / f"{name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"level": level, "per_episode": rows}))
