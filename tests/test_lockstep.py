@@ -11,7 +11,6 @@ from dataclasses import asdict, replace
 import numpy as np
 import pytest
 
-from e2e_course import presets
 from e2e_course.cli import main
 from e2e_course.controls import Controls
 from e2e_course.drive.backends import make_backend
@@ -19,13 +18,14 @@ from e2e_course.drive.drivers.base import Driver, DriverOutput
 from e2e_course.drive.drivers.model import ModelDriver
 from e2e_course.drive.lockstep import BatchError, auto_batch, check_count
 from e2e_course.drive.loop import run_episode
-from e2e_course.evaluation.benchmark import (
-    CONSTANT, EXPERT, WorkerDiedError, level_scenario, level_seeds, model_spec, run_job, run_suite)
-from e2e_course.evaluation.metrics import TraceObserver, episode_metrics
+from e2e_course.evaluation.benchmark import CONSTANT, EXPERT, WorkerDiedError, model_spec, run_job, run_suite
+from e2e_course.evaluation.metrics import EvalConfig, TraceObserver, episode_metrics
+from e2e_course.sim.scenarios import LEVELS
+from e2e_course.sim.scenarios import level_scenario as scenario_of
 from e2e_course.learn.train import TrainConfig
 from e2e_course.learn.train_one import train_one
 
-SHORT = replace(presets.PRESETS["quick"], eval_episodes=4, eval_seconds=8, vehicles_count=12)
+SHORT = EvalConfig.from_preset("quick", episodes=4, seconds=8, vehicles_count=12, progress=False)
 EXACT = ("seed", "duration_s", "time_to_failure_s", "failed", "collisions", "lane_departures", "driver_failures",
          "autonomy_percent", "failure_kinds")
 CLOSE = ("distance_m", "mean_abs_lateral_offset_m", "mean_speed_mps")
@@ -39,9 +39,17 @@ def pilotnet(tmp_path_factory):
                      log=lambda *a: None)["checkpoint"]
 
 
-def job(spec, level="cruise", preset=SHORT, **extra):
-    return {"driver": spec["kind"], "spec": spec, "level": level, "scenario": level_scenario(level, preset),
-            "view": "dashcam", "seeds": level_seeds(level, preset.eval_episodes), "duration": preset.eval_seconds,
+def level_seeds(level, episodes):
+    return LEVELS[level].seeds(episodes)
+
+
+def level_scenario(level, config):
+    return scenario_of(level, config.vehicles_count, config.seconds)
+
+
+def job(spec, level="cruise", config=SHORT, **extra):
+    return {"driver": spec["kind"], "spec": spec, "level": level, "scenario": level_scenario(level, config),
+            "view": "dashcam", "seeds": level_seeds(level, config.episodes), "config": config,
             "threads": 1, **extra}
 
 
@@ -62,7 +70,7 @@ def test_a_model_batched_three_wide_drives_the_episodes_it_drives_one_at_a_time(
     backend = make_backend("highway", scenario=level_scenario("cruise", SHORT), view="dashcam")
     trace = TraceObserver()
     s = run_episode(backend, ModelDriver(pilotnet, cpu_threads=1), [trace], seed=level_seeds("cruise", 1)[0],
-                    duration=SHORT.eval_seconds, on_failure="reset")
+                    duration=SHORT.seconds, on_failure="reset")
     alone = asdict(episode_metrics(s, trace.arrays()))
     assert {k: alone[k] for k in EXACT + CLOSE} == {k: one["per_episode"][0][k] for k in EXACT + CLOSE}
 
@@ -111,7 +119,7 @@ def test_a_batch_or_worker_count_below_one_is_refused(tmp_path, capsys):
         assert len(err) == 1 and f"{option} must be a whole number >= 1, got 0" in err[0]
     assert not (tmp_path / "m.json").exists()
     with pytest.raises(BatchError, match="workers"):
-        run_suite({"constant": CONSTANT}, "cruise", SHORT, tmp_path, workers=0, progress=False)
+        run_suite({"constant": CONSTANT}, replace(SHORT, levels="cruise", workers=0), tmp_path)
 
 
 def test_a_job_resumes_from_the_episodes_it_wrote(tmp_path):
@@ -135,13 +143,12 @@ def test_a_job_resumes_from_the_episodes_it_wrote(tmp_path):
 
 
 def test_a_worker_that_dies_is_named_with_its_seed_and_the_suite_resumes(tmp_path):
-    long = replace(SHORT, eval_episodes=8, eval_seconds=6, vehicles_count=4)
+    long = replace(SHORT, episodes=8, seconds=6, vehicles_count=4, levels="cruise,unseen", workers=2)
     outcome = {}
 
     def suite():
         try:
-            outcome["result"] = run_suite({"constant": CONSTANT}, "cruise,unseen", long, tmp_path, workers=2,
-                                          progress=False, log=None)
+            outcome["result"] = run_suite({"constant": CONSTANT}, long, tmp_path, log=None)
         except Exception as exc:          # noqa: BLE001 - the test looks at it below
             outcome["error"] = exc
     thread = threading.Thread(target=suite)
@@ -158,7 +165,7 @@ def test_a_worker_that_dies_is_named_with_its_seed_and_the_suite_resumes(tmp_pat
     assert "(constant, cruise) at seed" in str(error) and "episodes written" in str(error)
     written = {f.name: f.read_bytes() for f in folder.glob("*.json")}
     assert written
-    again = run_suite({"constant": CONSTANT}, "cruise,unseen", long, tmp_path, workers=2, progress=False, log=None)
+    again = run_suite({"constant": CONSTANT}, long, tmp_path, log=None)
     rows = again["levels"]["cruise"]["drivers"]["constant"]["per_episode"]
     assert [r["seed"] for r in rows] == level_seeds("cruise", 8)
     assert not folder.exists() and (tmp_path / "eval" / "cruise" / "constant.json").is_file()
