@@ -62,9 +62,10 @@ def run_folder(preset=None) -> Path:
 def ensure_data(preset=None, seed: int = 0) -> Path:
     """The run folder's expert dataset (``runs/<preset>/data``), recorded if missing (resumes a partial one)."""
     from .record.collect import collect
+    from .record.config import CollectConfig
     p = get_preset(preset)
     data = run_folder(p) / "data"
-    collect(data, preset=p, seed=seed, progress=False)
+    collect(data, CollectConfig.from_preset(p, seed=seed, progress=False))
     return data
 
 

@@ -81,6 +81,15 @@ PRESETS: dict[str, Preset] = {
 }
 
 
+MAX_COLLECT_WORKERS = 4        # collect's default simulator processes: one per core, at most this many
+
+
+def default_collect_workers() -> int:
+    """``collect``'s default workers: one per CPU core this process may use, at most 4."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, MAX_COLLECT_WORKERS))
+
+
 class PresetError(CourseError, ValueError):
     pass
 

@@ -12,8 +12,9 @@ def add_arguments(p) -> None:
                    help="lane_center,recovery,braking percentages summing to 100 (default: the paper's 45,20,35)")
     p.add_argument("--labels", default="corrective", choices=["corrective", "executed"],
                    help="steering label during intended drifts (default corrective)")
-    p.add_argument("--workers", type=int, default=1,
-                   help="simulator processes recording in parallel into one dataset (default 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="simulator processes recording in parallel into one dataset (default: one per CPU core, "
+                        "at most 4; a dataset resumes with any number)")
     p.add_argument("--frame-encoding", choices=["raw", "png"], default=None,
                    help="raw arrays (default, memory-mapped) or one PNG per frame (lossless, several times smaller)")
     p.add_argument("--side-cameras", type=float, default=None, metavar="OFFSET_M",
@@ -24,9 +25,6 @@ def add_arguments(p) -> None:
                    help="road and traffic conditions cycled per episode, comma-separated, from: "
                         "course, dense traffic, tight curves (default: the preset's collect_conditions; "
                         "--scenario-config settings override theirs)")
-    p.add_argument("--no-render-process", action="store_true",
-                   help="draw and write the frames in the simulator's process (default on Linux and macOS "
-                        "with one worker: a second process draws and writes them while the simulator steps on)")
     add_view(p)
     add_preset(p)
     add_scenario(p)
@@ -34,13 +32,24 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..record.collect import collect
+    import sys
+
     from ..evaluation.metrics import load_scenario_config
-    r = collect(args.out, frames=args.frames, seed=args.seed, mix=args.mix, preset=args.preset,
-                label_mode=args.labels, view=args.view, scenario=load_scenario_config(args.scenario_config),
-                side_cameras=args.side_cameras, workers=args.workers, conditions=args.conditions,
-                frame_encoding=args.frame_encoding, progress=not args.no_progress,
-                render_process=False if args.no_render_process else None)
+    from ..record.collect import collect
+    from ..record.config import CollectConfig
+    from ..record.workers import RecordingInterrupted
+    config = CollectConfig.from_preset(args.preset, frames=args.frames, seed=args.seed, mix=args.mix,
+                                       label_mode=args.labels, view=args.view,
+                                       scenario=load_scenario_config(args.scenario_config),
+                                       side_cameras=args.side_cameras, workers=args.workers,
+                                       conditions=args.conditions, frame_encoding=args.frame_encoding,
+                                       progress=not args.no_progress)
+    try:
+        r = collect(args.out, config)
+    except RecordingInterrupted as stop:
+        print(f"e2e-course collect: interrupted; what was written so far is kept ({args.out}; run the same "
+              "command again to resume)", file=sys.stderr)
+        return 128 + stop.signum
     print(f"{r.out}: {r.frames} frames ({r.new_frames} new) in {r.episodes} episodes; "
           f"per strategy {r.per_strategy}; collisions {r.collisions}, lane departures {r.lane_departures}")
     return 0

@@ -7,6 +7,13 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    import os
+    import sys
+
     from ..data.summary import dataset_info
-    print(dataset_info(args.dir))
+    text = dataset_info(args.dir)
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:          # `dataset-info DIR | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0

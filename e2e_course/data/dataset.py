@@ -109,6 +109,38 @@ def read_manifest(root: str | os.PathLike) -> dict:
     return manifest
 
 
+def check_totals(root, manifest: dict, meta: np.ndarray) -> None:
+    """The manifest's totals against the frames its shards hold (``meta``: their metadata rows):
+    ``counts.frames``, ``counts.per_strategy`` and each episode's ``frames``. A total that does
+    not match (a hand-edited or corrupt manifest) is a one-line error naming the field."""
+    where = Path(root) / MANIFEST
+    counts = manifest.get("counts", {})
+    if counts.get("frames") != len(meta):
+        raise DatasetError(f"{where}: counts.frames is {counts.get('frames')!r} but the shards hold {len(meta)} "
+                           "frames; the manifest was edited or is corrupt")
+    names, per = np.unique(meta["strategy"], return_counts=True)
+    derived = {STRATEGIES[int(k)]: int(n) for k, n in zip(names, per)}
+    stored = counts.get("per_strategy", {})
+    for name in sorted(set(derived) | set(stored)):
+        if stored.get(name, 0) != derived.get(name, 0):
+            raise DatasetError(f"{where}: counts.per_strategy.{name} is {stored.get(name, 0)!r} but the shards hold "
+                               f"{derived.get(name, 0)} such frames; the manifest was edited or is corrupt")
+    episodes, per = np.unique(meta["episode"], return_counts=True)
+    held = dict(zip(episodes.tolist(), per.tolist()))
+    for e in manifest.get("episodes", []):
+        if e.get("frames", 0) != held.get(e.get("episode"), 0):
+            raise DatasetError(f"{where}: episodes[episode={e.get('episode')}].frames is {e.get('frames')!r} but the "
+                               f"shards hold {held.get(e.get('episode'), 0)} of its frames; the manifest was edited "
+                               "or is corrupt")
+
+
+def verify_totals(root, manifest: dict) -> None:
+    """:func:`check_totals` reading only the shards' metadata files."""
+    encoding = frame_encoding(manifest)
+    metas = [_load(shard_paths(root, s["name"], encoding)["meta"], mmap=False) for s in manifest["shards"]]
+    check_totals(root, manifest, np.concatenate(metas) if metas else np.zeros(0, META_DTYPE))
+
+
 def _load(path: Path, mmap: bool) -> np.ndarray:
     if not path.is_file():
         raise DatasetError(f"{path}: shard file missing")
@@ -148,6 +180,8 @@ class DrivingDataset:
         offset = 0
         for root, manifest in zip(self.roots, manifests):
             shards = [self._open_shard(root, entry, mmap) for entry in manifest["shards"]]
+            check_totals(root, manifest, np.concatenate([s.meta for s in shards]) if shards
+                         else np.zeros(0, META_DTYPE))
             for shard in shards:
                 shard.meta["episode"] += offset
             offset += 1 + max((e["episode"] for e in manifest["episodes"]), default=-1)

@@ -74,7 +74,7 @@ def check_side_label(correction, shift_m: float = 0.5, speed: float = 20.0) -> b
     """Exercise 3: the steering correction (paper units) that ``side_camera_label`` adds for a
     camera ``shift_m`` m to the right of the car at ``speed`` m/s; tolerance 0.2."""
     from ..controls import Controls
-    from ..record.collect import side_camera_label
+    from ..record.expert import side_camera_label
     c = number(correction)
     if c is None:
         return not_yet("give one number in steering units (-100..100)")

@@ -34,6 +34,7 @@ from ..learn.train import TrainConfig
 from ..learn.train_one import train_one
 from ..presets import DEFAULT_MIX, DEFAULT_VIEW, get_preset
 from ..record.collect import collect
+from ..record.config import CollectConfig
 from ..record.recorder import DatasetRecorder
 from ..report.figures import display_name, plot_iterations, pyplot
 
@@ -110,8 +111,8 @@ def mix_round(root: Path, r: int, mix: dict, base_data, models: list, preset, se
     """One round of the paper's way: collect with ``mix``, retrain every model on all data so far."""
     _check_mix(root / f"round-{r}" / "data", mix)
     log(f"      mix round {r}: collect {preset.collect_frames // 2} frames with mix {mix}")
-    collect(root / f"round-{r}" / "data", frames=preset.collect_frames // 2, seed=MIX_SEED_BASE * r, mix=mix,
-            preset=preset, view=view, progress=progress)
+    collect(root / f"round-{r}" / "data", CollectConfig.from_preset(
+        preset, frames=preset.collect_frames // 2, seed=MIX_SEED_BASE * r, mix=mix, view=view, progress=progress))
     data = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
     return {k: _train(data, k, root / f"round-{r}" / k, preset, seed, progress, log) for k in models}
 

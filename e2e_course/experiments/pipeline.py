@@ -22,6 +22,7 @@ from ..learn.train_one import train_one
 from ..learn.weights import cache_path
 from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
 from ..record.collect import collect
+from ..record.config import CollectConfig
 from ..report.figures import display_name
 from ..report.run_report import first_traces, write_report
 
@@ -68,7 +69,7 @@ def run_pipeline(out="runs/pipeline", preset=None, seed: int = 0, weights=None, 
     p, out = get_preset(preset), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log(f"[1/5] collect {p.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
-    c = collect(out / "data", frames=p.collect_frames, seed=seed, preset=p, view=view, progress=progress)
+    c = collect(out / "data", CollectConfig.from_preset(p, seed=seed, view=view, workers=workers, progress=progress))
     log(f"      {c.frames} frames, {c.episodes} episodes, mix {c.per_strategy}")
     kinds, notes = plan_models(weights, allow_random_init)
     for note in notes:

@@ -68,8 +68,7 @@ def check_folder(out, backend, settings: dict | None = None) -> None:
 
 
 def record_human(backend, out, driver=None, episodes: int = 1, duration: float | None = None,
-                 max_steps: int | None = None, seeds=None, extra: dict | None = None,
-                 on_failure: str = "stop"):
+                 seeds=None, extra: dict | None = None, on_failure: str = "stop"):
     """Drive ``episodes`` episodes with ``driver`` (default: a GamepadDriver) and record them.
 
     A crash or lane departure (highway-env) ends that episode (``on_failure``); quitting
@@ -91,7 +90,7 @@ def record_human(backend, out, driver=None, episodes: int = 1, duration: float |
         for i in range(episodes):
             seed = None if seeds is None else seeds[i]
             s = run_episode(backend, driver, [recorder], seed=seed, episode=recorder.next_episode,
-                            duration=duration, max_steps=max_steps, on_failure=on_failure)
+                            duration=duration, on_failure=on_failure)
             summaries.append(s)
             if s.ended_by in ("driver", "backend"):
                 break

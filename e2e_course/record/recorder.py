@@ -1,14 +1,17 @@
 """Record frames and labels to a dataset folder (format: datasets/README.md; notebook 01).
 
-:class:`DatasetRecorder` is an observer of the closed loop, built from four small pieces:
+:class:`DatasetRecorder` is an observer of the closed loop, built from small pieces:
 
-* :func:`prepare_folder` refuses a folder that is not a dataset and removes what a crash left;
+* :mod:`e2e_course.record.folder` refuses a folder that is not a dataset, takes the writer lock
+  and removes what a crash left;
 * :func:`new_manifest` / :func:`resume_manifest` start or continue the manifest (the commit point);
 * :class:`FrameBuffer` holds the last second of driving in memory;
-* :func:`write_chunk` and :func:`compact` put it on disk: every ``flush_seconds`` of driving
+* :func:`write_chunk` and :func:`write_shard` put it on disk: every ``flush_seconds`` of driving
   the buffer becomes a small chunk shard (temp file, fsync, rename), then the manifest is
-  rewritten the same way, so a crash or Ctrl-C loses at most that interval; at each episode
-  end the chunks are merged into one shard, again by rename.
+  rewritten the same way, so a crash loses at most that interval; at each episode end the
+  writer's chunks are merged into one shard, again by rename. Each commit re-reads the manifest
+  under a short lock and adds this writer's changes, so several ``collect`` workers write one
+  dataset.
 
 Recording again into the same folder resumes the same dataset.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -33,78 +37,18 @@ from ..data.dataset import (
     frame_encoding,
     read_manifest,
     shard_paths,
+    verify_totals,
 )
 from ..drive.loop import Observer
 from ..files import atomic_save_npy, atomic_write_json, fsync_dir
+from .folder import WRITE_ERRORS, WriterLock, manifest_lock, prepare_folder, tidy, write_failure
 
 UNITS = {"steering": "-100 (left) .. 100 (right)", "throttle": "-60 (full brake) .. 60 (full throttle)",
          "speed": "m/s", "lateral_offset": "m, + = right of lane centre", "heading_error": "rad",
          "time": "s (simulated)"}
 
 
-# -- the folder and its manifest --------------------------------------------------------------
-def prepare_folder(root: Path) -> None:
-    """Create ``root/shards`` and check it can be written; refuse a non-empty non-dataset folder."""
-    if root.exists() and not root.is_dir():
-        raise DatasetError(f"{root}: exists and is not a folder")
-    if root.is_dir() and not (root / MANIFEST).exists() and \
-            any(p for p in root.iterdir() if not _empty_shards(p) and p.name != LOCK):
-        raise DatasetError(f"{root}: folder is not empty and holds no dataset ({MANIFEST}); "
-                           "refusing to write into it")
-    try:
-        (root / SHARD_DIR).mkdir(parents=True, exist_ok=True)
-        probe = root / SHARD_DIR / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise DatasetError(f"{root}: output folder cannot be written ({exc.strerror or exc})") from None
-
-
-LOCK = ".writer.lock"
-
-
-def acquire_writer_lock(root: Path) -> Path:
-    """A file that marks ``root`` as being written by this process; a second writer (another
-    collect, another worker given the same folder) is refused before it writes anything."""
-    lock = root / LOCK
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            pid = _lock_owner(lock)
-            if pid is not None and pid != os.getpid() and _alive(pid):
-                raise DatasetError(f"{root}: being written by another recording (process {pid}); wait for it "
-                                   "to finish or choose another --out") from None
-            lock.unlink(missing_ok=True)        # left by a run that died: take it over
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return lock
-    raise DatasetError(f"{root}: cannot take the writer lock {lock}")
-
-
-def _lock_owner(lock: Path) -> int | None:
-    try:
-        return int(lock.read_text().strip())
-    except (OSError, ValueError):
-        return None
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _empty_shards(path: Path) -> bool:
-    """The empty shards folder a recording that stored nothing leaves behind."""
-    return path.name == SHARD_DIR and path.is_dir() and not any(path.iterdir())
-
-
+# -- the manifest ---------------------------------------------------------------------------------
 def new_manifest(backend: str, frame_shape, fps: float) -> dict:
     return {"schema_version": SCHEMA_VERSION, "backend": backend, "frame_shape": list(frame_shape),
             "frame_dtype": "uint8", "fps": fps, "units": UNITS, "strategies": list(STRATEGIES),
@@ -128,15 +72,6 @@ def resume_manifest(root: Path, backend: str, frame_shape, view: str | None) -> 
         raise DatasetError(f"{where}: existing dataset is from backend {manifest['backend']!r}, "
                            f"not {backend!r}; choose another --out")
     return manifest
-
-
-def remove_orphans(root: Path, manifest: dict) -> None:
-    """Delete temp files and chunks a crash left behind that the manifest does not list."""
-    encoding = frame_encoding(manifest)
-    known = {p.name for s in manifest["shards"] for p in shard_paths(root, s["name"], encoding).values()}
-    for p in (root / SHARD_DIR).iterdir():
-        if p.name not in known:
-            p.unlink()
 
 
 def write_manifest(root: Path, manifest: dict) -> None:
@@ -171,8 +106,9 @@ class FrameBuffer:
 def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.ndarray,
                 encoding: str = "raw") -> dict:
     """The .npy files of one chunk shard, each atomic; returns its manifest entry (with the
-    arrays as written under ``"arrays"``, which :func:`compact` merges without reading them back)."""
-    name = f"chunk-{time.time_ns():x}"
+    arrays as written under ``"arrays"``, which :func:`write_shard` merges without reading them back).
+    The name carries the process id: several workers write chunks into one folder."""
+    name = f"chunk-{time.time_ns():x}-{os.getpid():x}"
     paths = shard_paths(root, name, encoding)
     arrays = {"frames": frames, "controls": controls, "meta": meta}
     if encoding == "png":
@@ -183,12 +119,10 @@ def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.n
     return {"name": name, "frames": len(frames), "arrays": arrays}
 
 
-def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
-    """Merge ``chunks`` into one shard: write it, point the manifest at it, then delete the chunks."""
-    encoding = frame_encoding(manifest)
+def write_shard(root: Path, encoding: str, chunks: list[dict], number: int) -> dict:
+    """The files of one shard merging ``chunks`` (their arrays, else read from disk); its manifest entry."""
     parts = [shard_paths(root, c["name"], encoding) for c in chunks]
-    n_shards = len([s for s in manifest["shards"] if s["name"].startswith("shard-")])
-    name = f"shard-{n_shards:05d}-{time.time_ns():x}"
+    name = f"shard-{number:05d}-{time.time_ns():x}-{os.getpid():x}"
     out = shard_paths(root, name, encoding)
     for key in out:
         pieces = [c["arrays"][key] if "arrays" in c else np.load(p[key], allow_pickle=False)
@@ -198,14 +132,41 @@ def compact(root: Path, manifest: dict, chunks: list[dict]) -> None:
             pieces = [pieces[0]] + [p[1:] + s for p, s in zip(pieces[1:], starts[1:])]
         atomic_save_npy(out[key], np.concatenate(pieces), sync_dir=False)
     fsync_dir(root / SHARD_DIR)
-    names = {c["name"] for c in chunks}
-    first = next(i for i, s in enumerate(manifest["shards"]) if s["name"] in names)
+    return {"name": name, "frames": sum(int(c["frames"]) for c in chunks)}
+
+
+def replace_shards(manifest: dict, names: set, entry: dict) -> bool:
+    """Put ``entry`` where the first of the shards ``names`` was and drop them; False (and nothing
+    changed) when the manifest lists none of them."""
+    first = next((i for i, s in enumerate(manifest["shards"]) if s["name"] in names), None)
+    if first is None:
+        return False
     manifest["shards"] = [s for s in manifest["shards"] if s["name"] not in names]
-    manifest["shards"].insert(first, {"name": name, "frames": sum(c["frames"] for c in chunks)})
-    write_manifest(root, manifest)
-    for p in parts:
-        for f in p.values():
+    manifest["shards"].insert(first, entry)
+    return True
+
+
+def delete_shard_files(root: Path, encoding: str, names) -> None:
+    for name in names:
+        for f in shard_paths(root, name, encoding).values():
             f.unlink(missing_ok=True)
+
+
+def merge_leftover_chunks(root: Path, manifest: dict) -> None:
+    """Merge the chunk shards a stopped or crashed recording left listed into one shard (the
+    writer lock's holder does this before anyone records)."""
+    chunks = [s for s in manifest["shards"] if s["name"].startswith("chunk-")]
+    if len(chunks) < 2:
+        return
+    encoding = frame_encoding(manifest)
+    entry = write_shard(root, encoding, chunks, shard_number(manifest))
+    replace_shards(manifest, {c["name"] for c in chunks}, entry)
+    write_manifest(root, manifest)
+    delete_shard_files(root, encoding, [c["name"] for c in chunks])
+
+
+def shard_number(manifest: dict) -> int:
+    return len([s for s in manifest["shards"] if s["name"].startswith("shard-")])
 
 
 def meta_row(episode: int, seed, step: int, status, strategy: str, executed, lateral_offset=None) -> tuple:
@@ -221,62 +182,97 @@ def departures(status) -> tuple[int, int]:
     return int(status.collided), int(status.out_of_lane and not status.collided)
 
 
-def count_frames(manifest: dict, episode: dict, meta: np.ndarray) -> None:
-    """Add a chunk's frames to the manifest's and the episode's per-strategy counts."""
-    manifest["counts"]["frames"] += len(meta)
-    episode["frames"] += len(meta)
+def add_counts(counts: dict, meta: np.ndarray) -> None:
+    """Add a chunk's frames to ``counts`` (``frames`` and ``per_strategy``)."""
+    counts["frames"] += len(meta)
     for k, n in zip(*np.unique(meta["strategy"], return_counts=True)):
         name = STRATEGIES[int(k)]
-        for counts in (manifest["counts"]["per_strategy"], episode["per_strategy"]):
-            counts[name] = counts.get(name, 0) + int(n)
+        counts["per_strategy"][name] = counts["per_strategy"].get(name, 0) + int(n)
+
+
+class Changes:
+    """What this writer added since its last commit, applied to the manifest as it is on disk
+    (other workers commit between): counts, outcomes, its current episode's record."""
+
+    def __init__(self):
+        self.counts, self.collisions, self.departures = {"frames": 0, "per_strategy": {}}, 0, 0
+
+    def __bool__(self) -> bool:
+        return bool(self.counts["frames"] or self.collisions or self.departures)
+
+    def apply(self, manifest: dict, episode: dict | None) -> None:
+        total = manifest["counts"]
+        total["frames"] += self.counts["frames"]
+        for k, n in self.counts["per_strategy"].items():
+            total["per_strategy"][k] = total["per_strategy"].get(k, 0) + n
+        manifest["collisions"] += self.collisions
+        manifest["unintended_lane_departures"] += self.departures
+        if episode is not None and episode["frames"]:
+            at = next((i for i, e in enumerate(manifest["episodes"]) if e["episode"] == episode["episode"]), None)
+            if at is None:
+                manifest["episodes"].append(dict(episode))
+                if episode["seed"] is not None:
+                    manifest["seeds"].append(int(episode["seed"]))
+            else:
+                manifest["episodes"][at] = dict(episode)
 
 
 # -- the observer ---------------------------------------------------------------------------------
+SHARD_FRAMES = 2048      # chunks are merged into a shard at each episode end, or once they hold this many
+
+
 class DatasetRecorder(Observer):
     """Observer that writes every step's frame and label to ``out``.
 
     ``frame_shape`` and ``backend`` (and ``extra["view"]``) must match an existing dataset at
     ``out`` (then it resumes); ``extra`` lands in the manifest's settings (scenario, view,
     label mode, strategy mix). Other observers add frames with :meth:`record` (side cameras).
+    Alone it takes the folder's :class:`~e2e_course.record.folder.WriterLock`; a ``collect``
+    worker passes ``shared=True`` (its parent holds the lock and tidied the folder) and commits
+    beside the other workers.
     """
 
     def __init__(self, out: str | os.PathLike, frame_shape, backend: str, fps: float,
-                 flush_seconds: float = 1.0, shard_frames: int = 2048, extra: dict | None = None,
-                 frame_encoding: str | None = None):
+                 flush_seconds: float = 1.0, extra: dict | None = None, frame_encoding: str | None = None,
+                 shared: bool = False):
         self.root = Path(out)
         self.frame_shape = tuple(int(x) for x in frame_shape)
         self.flush_every = max(1, int(round(fps * flush_seconds)))
-        self.shard_frames = shard_frames
-        prepare_folder(self.root)
-        self._lock = acquire_writer_lock(self.root)
-        view = (extra or {}).get("view")
         if frame_encoding not in (None, *FRAME_ENCODINGS):
             raise DatasetError(f"frame encoding must be one of {', '.join(FRAME_ENCODINGS)}, got {frame_encoding!r}")
-        if (self.root / MANIFEST).exists():
-            self.manifest = resume_manifest(self.root, backend, self.frame_shape, view)
-            stored = self.manifest.get("frame_encoding", "raw")
-            if frame_encoding not in (None, stored):
-                raise DatasetError(f"{self.root}: holds {stored} frames, this recording asks for {frame_encoding}; "
-                                   "choose another --out")
-            remove_orphans(self.root, self.manifest)
-        else:
-            self.manifest = new_manifest(backend, self.frame_shape, fps)
-            self.manifest["frame_encoding"] = frame_encoding or "raw"
-        self.manifest.setdefault("settings", {}).update(extra or {})
-        self.buffer = FrameBuffer()
-        self._chunks = self._unfinished_chunks()
+        self.extra, self._lock = dict(extra or {}), None
+        if not shared:
+            prepare_folder(self.root)
+            self._lock = WriterLock(self.root)
+        try:
+            self.manifest = self._open(backend, fps, frame_encoding, tidy_up=not shared)
+        except BaseException:
+            self._release()
+            raise
+        self.buffer, self.changes = FrameBuffer(), Changes()
+        self._chunks: list[dict] = []
         self._episode: dict | None = None
         self.episode_tags: dict = {}       # noted in each new episode's record (collect: its condition)
-        self._step = 0
+        self._step, self.new_frames, self._failed = 0, 0, False
+        self.frames_wanted: int | None = None     # frames this recording still means to write (disk-full message)
 
-    def _unfinished_chunks(self) -> list[dict]:
-        """The trailing chunk shards (a crashed run's chunks get compacted too)."""
-        chunks = []
-        for entry in reversed(self.manifest["shards"]):
-            if not entry["name"].startswith("chunk-"):
-                break
-            chunks.insert(0, entry)
-        return chunks
+    def _open(self, backend: str, fps: float, encoding: str | None, tidy_up: bool) -> dict:
+        if not (self.root / MANIFEST).exists():
+            if tidy_up:
+                tidy(self.root, None)
+            manifest = new_manifest(backend, self.frame_shape, fps)
+            manifest["frame_encoding"] = encoding or "raw"
+            return manifest
+        manifest = resume_manifest(self.root, backend, self.frame_shape, self.extra.get("view"))
+        stored = manifest.get("frame_encoding", "raw")
+        if encoding not in (None, stored):
+            raise DatasetError(f"{self.root}: holds {stored} frames, this recording asks for {encoding}; "
+                               "choose another --out")
+        if tidy_up:
+            verify_totals(self.root, manifest)
+            tidy(self.root, manifest)
+            merge_leftover_chunks(self.root, manifest)
+        return manifest
 
     @property
     def next_episode(self) -> int:
@@ -285,6 +281,7 @@ class DatasetRecorder(Observer):
 
     @property
     def frames_recorded(self) -> int:
+        """Frames in the dataset (as last committed) plus those buffered here."""
         return self.manifest["counts"]["frames"] + len(self.buffer)
 
     # -- observer hooks ---------------------------------------------------------------
@@ -296,9 +293,6 @@ class DatasetRecorder(Observer):
     def start_episode(self, episode: int, seed, tags: dict) -> None:
         self._episode = {"episode": episode, "seed": seed, "frames": 0,
                          "collisions": 0, "lane_departures": 0, "per_strategy": {}, **tags}
-        self.manifest["episodes"].append(self._episode)
-        if seed is not None:
-            self.manifest["seeds"].append(int(seed))
         self._step = 0
 
     def step(self, obs, decision, next_obs) -> None:
@@ -307,11 +301,11 @@ class DatasetRecorder(Observer):
 
     def count_outcome(self, collided: int, departed: int) -> None:
         """A step done: its collision and lane departure counted (the next frame is the next step)."""
-        self.last_step, self._step = self._step, self._step + 1
+        self._step += 1
         self._episode["collisions"] += collided
         self._episode["lane_departures"] += departed
-        self.manifest["collisions"] += collided
-        self.manifest["unintended_lane_departures"] += departed
+        self.changes.collisions += collided
+        self.changes.departures += departed
 
     def record(self, frame, label, status, strategy: str, executed, lateral_offset: float | None = None,
                step: int | None = None) -> None:
@@ -334,28 +328,71 @@ class DatasetRecorder(Observer):
 
     def close(self) -> None:
         """Write what is buffered and let other recordings use the folder."""
-        self.flush()
-        self.compact()
+        try:
+            self.flush()
+            self.compact()
+        finally:
+            self._release()
+
+    def _release(self) -> None:
         if self._lock is not None:
-            self._lock.unlink(missing_ok=True)
+            self._lock.release()
             self._lock = None
 
     # -- writing ------------------------------------------------------------------------
     def flush(self) -> None:
         """Write buffered frames as a chunk shard, then commit it in the manifest."""
-        if not len(self.buffer):
+        if self._failed or not (len(self.buffer) or self.changes):
             return
-        frames, controls, meta = self.buffer.take()
-        chunk = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
-        entry = {k: chunk[k] for k in ("name", "frames")}
-        self.manifest["shards"].append(entry)
-        self._chunks.append(chunk)
-        count_frames(self.manifest, self._episode, meta)
-        write_manifest(self.root, self.manifest)
-        if sum(c["frames"] for c in self._chunks) >= self.shard_frames:
+        added = []
+        with self._writing():
+            if len(self.buffer):
+                frames, controls, meta = self.buffer.take()
+                chunk = write_chunk(self.root, frames, controls, meta, frame_encoding(self.manifest))
+                self._chunks.append(chunk)
+                added.append({k: chunk[k] for k in ("name", "frames")})
+                add_counts(self.changes.counts, meta)
+                add_counts(self._episode, meta)
+                self.new_frames += len(meta)
+            self._commit(added)
+        if sum(c["frames"] for c in self._chunks) >= SHARD_FRAMES:
             self.compact()
 
     def compact(self) -> None:
-        if len(self._chunks) > 1:
-            compact(self.root, self.manifest, self._chunks)
-        self._chunks = []
+        """Merge this writer's chunks into one shard: write it, point the manifest at it, delete them."""
+        chunks, self._chunks = self._chunks, []
+        if self._failed or len(chunks) < 2:
+            return
+        encoding = frame_encoding(self.manifest)
+        with self._writing():
+            entry = write_shard(self.root, encoding, chunks, shard_number(self.manifest))
+            self._commit([], ({c["name"] for c in chunks}, entry))
+        delete_shard_files(self.root, encoding, [c["name"] for c in chunks])
+
+    def _commit(self, added: list, merged: tuple | None = None) -> None:
+        """Apply this writer's changes to the manifest on disk, under the manifest lock."""
+        with manifest_lock(self.root):
+            path = self.root / MANIFEST
+            manifest = read_manifest(self.root) if path.exists() else self.manifest
+            manifest.setdefault("settings", {}).update(self.extra)
+            if merged is not None and not replace_shards(manifest, *merged):
+                delete_shard_files(self.root, frame_encoding(manifest), [merged[1]["name"]])
+            manifest["shards"] += added
+            self.changes.apply(manifest, self._episode)
+            write_manifest(self.root, manifest)
+        self.manifest, self.changes = manifest, Changes()
+
+    @contextmanager
+    def _writing(self):
+        """A full disk or a folder turned read-only: one line naming the folder and the bytes needed;
+        the recorder writes nothing more (what the manifest lists stays readable)."""
+        try:
+            yield
+        except OSError as exc:
+            if exc.errno not in WRITE_ERRORS:
+                raise
+            self._failed = True
+            per_frame = int(np.prod(self.frame_shape)) + 8 + META_DTYPE.itemsize
+            to_go = max(self.frames_wanted or 0, 1) - self.new_frames
+            raise write_failure(self.root, exc, max(to_go, 1) * per_frame,
+                                self.manifest["counts"]["frames"]) from None

@@ -95,12 +95,11 @@ class DashcamView:
 
 
 def make_view(view: str, sim, scenario: dict | None = None, in_process: bool = False):
-    """The view object for ``view`` on simulator ``sim`` (a highway-env env); ``in_process``:
-    dashcam frames drawn in a second process (:mod:`e2e_course.sim.render_process`)."""
+    """The view object for ``view`` on simulator ``sim`` (a highway-env env). ``in_process`` is
+    refused: frames are drawn where the simulator steps (``collect --workers`` records in parallel)."""
+    if in_process:
+        raise ViewError("drawing frames in a second process was removed; collect records in parallel with --workers")
     scenario = scenario or {}
     if check_view(view) == "dashcam":
-        if in_process:
-            from .render_process import ProcessDashcamView
-            return ProcessDashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
         return DashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
     return TopDownView(sim, view)
