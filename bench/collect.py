@@ -15,22 +15,20 @@ the ego ends where the expert's drive ended).
 3. expert: the closed loop, ``run_episode`` with the expert, nothing written;
 4. recorded: the same plus a ``DatasetRecorder`` writing to a temp folder (flush every second,
    fsync, compaction at the end, all timed: the recorder's last write is waited for);
-5. (dashcam view) recorded as ``collect(render_process=True)`` records: the frames drawn and the
-   recorder writing in a render process while the simulator steps on (``ProcessRecorder``);
-   its CPU column counts both processes.
-
 The reset is not timed. Rounds alternate the rows (order reversed every other round) so that a
 busy machine affects each alike; the table shows medians of wall-clock and of CPU-time rates.
 Target: recorded >= 0.9 x bare.
 
-``--workers N`` then times ``collect`` of the same number of frames with 1 and with N simulator
-processes (same run, alternating), and projects the paper preset's 85,000 frames on 8 cores.
-``--collect-render-process`` times a whole laptop ``collect`` (its three conditions, resets and
-episode ends included) of ``--frames`` frames recorded in place and in a render process, alternating.
+Then whole ``collect`` runs of ``--frames`` frames (the laptop conditions, resets and episode ends
+included) with one process and with ``--workers`` (default: collect's default, one per core up to 4),
+alternating, against bare highway-env stepping in as many processes at once on the same cores:
+recording with workers as a ratio to one process and to bare stepping. Target: workers >= 1.5x one
+process on 2 cores.
 """
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import shutil
 import statistics
@@ -39,45 +37,29 @@ import time
 import warnings
 from pathlib import Path
 
-from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.controls import Controls
 from e2e_course.data.dataset import open_dataset
+from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.drive.drivers.expert import ExpertDriver
 from e2e_course.drive.loop import Observer, run_episode
+from e2e_course.presets import default_collect_workers
+from e2e_course.record.collect import collect
+from e2e_course.record.config import CollectConfig
 from e2e_course.record.recorder import DatasetRecorder
-from e2e_course.record.recorder_process import ProcessRecorder
 
 PAPER_FRAMES = 85_000
 CONSTANT = Controls(0.0, 20.0)
 
 
-def cpu_seconds(pids=()) -> float:
-    """CPU seconds of this process plus those of ``pids`` (render processes; read from /proc)."""
-    total = time.process_time()
-    for pid in pids:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    return total
-
-
-def render_pids(backend) -> list[int]:
-    view = backend.task.view
-    return [view.process.process.pid] if hasattr(view, "process") else []
-
-
 class Clock:
-    """Wall and CPU seconds (CPU time of this process, and of ``pids``: less sensitive to other
-    jobs on the machine)."""
-
-    def __init__(self, pids=()):
-        self.pids = pids
+    """Wall and CPU seconds (CPU time of this process: less sensitive to other jobs on the machine)."""
 
     def __enter__(self):
-        self.wall, self.cpu = time.perf_counter(), cpu_seconds(self.pids)
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
         return self
 
     def __exit__(self, *exc):
-        self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
+        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
 
 
 MIX = {"lane_center": 60.0, "recovery": 40.0, "braking": 0.0}
@@ -150,16 +132,13 @@ def with_camera(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
 
 class EpisodeClock(Observer):
     """Wall and CPU seconds from the episode's first step to its end (the reset left out, as in
-    ``bare``); ``extra`` adds work done after the episode (the recorder's final write)."""
-
-    def __init__(self, pids=()):
-        self.pids = pids
+    ``bare``)."""
 
     def episode_start(self, summary, obs):
-        self.wall, self.cpu = time.perf_counter(), cpu_seconds(self.pids)
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
 
     def episode_end(self, summary):
-        self.wall, self.cpu = time.perf_counter() - self.wall, cpu_seconds(self.pids) - self.cpu
+        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
 
 
 def expert_loop(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
@@ -170,31 +149,25 @@ def expert_loop(backend: HighwayBackend, drive: Drive) -> tuple[float, float]:
     return drive.steps / c.wall, drive.steps / c.cpu
 
 
-def recorded(backend: HighwayBackend, drive: Drive, recorder=DatasetRecorder) -> tuple[float, float, int, int]:
+def recorded(backend: HighwayBackend, drive: Drive) -> tuple[float, float, int, int]:
     """(frames/s wall, frames/s CPU, frames, bytes on disk); timed: the episode and the
     recorder's last write (``close``)."""
     out = Path(tempfile.mkdtemp(prefix="e2e-bench-collect-"))
     try:
-        rec = recorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
-        pids = render_pids(backend)
-        c = EpisodeClock(pids)   # after the recorder, so its episode-end compaction is timed too
+        rec = DatasetRecorder(out / "ds", backend.frame_shape, backend.name, backend.fps)
+        c = EpisodeClock()   # after the recorder, so its episode-end compaction is timed too
         run_episode(backend, expert(drive.seed), [rec, c], seed=drive.seed, max_steps=drive.steps,
                     on_failure="ignore")
-        with Clock(pids) as tail:
+        with Clock() as tail:
             rec.close()
         c.wall, c.cpu = c.wall + tail.wall, c.cpu + tail.cpu
-        drive.check(backend, recorder.__name__)
+        drive.check(backend, "recorded")
         n = rec.frames_recorded
         frames = len(open_dataset(out / "ds"))
         size = sum(p.stat().st_size for p in (out / "ds").rglob("*") if p.is_file())
         return n / c.wall, n / c.cpu, frames, size
     finally:
         shutil.rmtree(out, ignore_errors=True)
-
-
-def recorded_in_render_process(backend: HighwayBackend, drive: Drive) -> tuple[float, float, int, int]:
-    """``recorded`` as ``collect(render_process=True)`` does it: frames drawn and written there."""
-    return recorded(backend, drive, ProcessRecorder)
 
 
 def main(argv=None) -> None:
@@ -204,10 +177,9 @@ def main(argv=None) -> None:
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
     ap.add_argument("--view", default="dashcam", choices=["dashcam", "heading", "world"])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=0, help="also compare collect() with 1 and N processes")
-    ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the collect comparisons")
-    ap.add_argument("--collect-render-process", action="store_true",
-                    help="also compare whole collect() runs with and without the render process")
+    ap.add_argument("--workers", type=int, default=default_collect_workers(),
+                    help="workers of the whole-collect comparison (default: collect's, one per core up to 4)")
+    ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the collect comparison")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*share an object.*")   # gymnasium's checker, about info dicts
 
@@ -218,9 +190,6 @@ def main(argv=None) -> None:
     backends = dict.fromkeys(modes, backend)
     if args.view == "dashcam":
         modes["rendered"], backends["rendered"] = bare_rendered, backend
-        modes["pipelined"] = recorded_in_render_process
-        backends["pipelined"] = HighwayBackend(scenario=scenario, view=args.view, render="process")
-        modes["pipelined"](backends["pipelined"], Drive(backend, 20, args.seed))   # start the render process, untimed
     wall = {k: [] for k in modes}
     cpu = {k: [] for k in modes}
     sizes = []
@@ -251,70 +220,71 @@ def main(argv=None) -> None:
             ("loop: + expert (run_episode, nothing written)", "expert"),
             ("recorded in place: + DatasetRecorder to disk", "recorded")]
     if "rendered" in modes:
-        rows.insert(4, ("recorded as collect does: in a render process", "pipelined"))
         rows.append(("bare highway-env: step + its top-down render", "rendered"))
     for label, k in rows:
         print(f"| {label:48s} | {w[k]:8.1f} | {w[k] / w['bare']:6.2f} | {c[k]:8.1f} | {c[k] / c['bare']:6.2f} |")
     print()
-    names = {"recorded": "recorded in place", "pipelined": "recorded in a render process (collect's default)"}
-    for k in ("recorded", "pipelined") if "pipelined" in modes else ("recorded",):
-        ratio = w[k] / w["bare"]
-        print(f"{names[k]} / bare (wall) = {ratio:.2f}, (CPU) = {c[k] / c['bare']:.2f}; "
-              f"target >= 0.9: {'met' if ratio >= 0.9 else 'NOT met'}")
+    ratio = w["recorded"] / w["bare"]
+    print(f"recorded in one process / bare (wall) = {ratio:.2f}, (CPU) = {c['recorded'] / c['bare']:.2f}")
     if "rendered" in modes:
         print(f"recorded dashcam / bare highway-env with its own render (the cheapest way it makes any frame): "
               f"wall {w['recorded'] / w['rendered']:.2f}, CPU {c['recorded'] / c['rendered']:.2f}")
     print(f"bytes per frame on disk: {per_frame:,.0f} (frame {h}x{wd}x{ch} = {h * wd * ch:,} bytes + labels, "
           "metadata, .npy headers, manifest)")
-    best = "pipelined" if "pipelined" in w else "recorded"
-    print(f"projected {PAPER_FRAMES:,} frames: {per_frame * PAPER_FRAMES / 1e9:.2f} GB on disk, "
-          f"about {PAPER_FRAMES / w[best] / 60:.0f} min to record at {w[best]:.0f} frames/s")
-    if args.workers > 1:
-        compare_workers(args)
-    if args.collect_render_process:
-        compare_render_process(args)
+    print(f"projected {PAPER_FRAMES:,} frames: {per_frame * PAPER_FRAMES / 1e9:.2f} GB on disk")
+    compare_workers(args, drive, scenario)
 
 
-def compare_workers(args) -> None:
-    """collect() of the same frames with 1 and with N processes, alternating, medians of 2 rounds."""
+def bare_in_process(scenario: dict, view: str, steps: int, seed: int, barrier, results) -> None:
+    """One process's bare stepping of the drive, started with the others at ``barrier``."""
+    backend = HighwayBackend(scenario=scenario, view=view)
+    drive = Drive(backend, steps, seed)
+    barrier.wait()
+    results.put(bare(backend, drive)[0])
+    backend.close()
 
-    from e2e_course.record.collect import collect
-    rates = {1: [], args.workers: []}
+
+def bare_on_cores(n: int, scenario: dict, args) -> float:
+    """Steps/s of ``n`` processes stepping highway-env bare at once (the same drive each), summed."""
+    ctx = multiprocessing.get_context("spawn")
+    barrier, results = ctx.Barrier(n), ctx.Queue()
+    procs = [ctx.Process(target=bare_in_process, args=(scenario, args.view, args.steps, args.seed, barrier, results))
+             for _ in range(n)]
+    for p in procs:
+        p.start()
+    total = sum(results.get() for _ in procs)
+    for p in procs:
+        p.join()
+    return total
+
+
+def compare_workers(args, drive: Drive, scenario: dict) -> None:
+    """Whole collect() runs with 1 and with N processes, alternating (medians of 2 rounds), against
+    bare stepping in 1 and N processes at once."""
+    n = args.workers
+    rates = {1: [], n: []}
     for r in range(2):
-        for n in ((1, args.workers) if r % 2 == 0 else (args.workers, 1)):
+        for k in ((1, n) if r % 2 == 0 else (n, 1)):
             out = Path(tempfile.mkdtemp(prefix="e2e-bench-workers-")) / "ds"
+            config = CollectConfig.from_preset("laptop", frames=args.frames, workers=k, view=args.view,
+                                               scenario={"vehicles_count": args.vehicles}, progress=False)
             with Clock() as c:
-                collect(out, frames=args.frames, workers=n, preset="laptop", view=args.view, progress=False,
-                        scenario={"vehicles_count": args.vehicles})
+                collect(out, config)
             shutil.rmtree(out.parent, ignore_errors=True)
-            rates[n].append(args.frames / c.wall)
-    one, many = statistics.median(rates[1]), statistics.median(rates[args.workers])
-    cores = os.cpu_count() or 1
+            rates[k].append(args.frames / c.wall)
+    one, many = statistics.median(rates[1]), statistics.median(rates[n])
+    bare_one, bare_many = bare_on_cores(1, scenario, args), bare_on_cores(n, scenario, args)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print()
-    print(f"collect() of {args.frames} frames ({args.view} view), {cores} cores here:")
-    print(f"| processes | frames/s | x 1 process |\n|---:|---:|---:|\n| 1 | {one:.1f} | 1.00 |\n"
-          f"| {args.workers} | {many:.1f} | {many / one:.2f} |")
-    per_core = many / min(args.workers, cores)
-    print(f"projected paper preset ({PAPER_FRAMES:,} frames) on 8 cores at {per_core:.0f} frames/s per process: "
-          f"about {PAPER_FRAMES / (8 * per_core) / 60:.0f} min (1 process: {PAPER_FRAMES / one / 60:.0f} min)")
-
-
-def compare_render_process(args) -> None:
-    """Whole laptop collect() runs, frames drawn in place against in a render process, 2 rounds alternating."""
-    from e2e_course.record.collect import collect
-    rates = {False: [], True: []}
-    for r in range(2):
-        for mode in ((False, True) if r % 2 == 0 else (True, False)):
-            out = Path(tempfile.mkdtemp(prefix="e2e-bench-render-process-")) / "ds"
-            with Clock() as c:
-                collect(out, frames=args.frames, preset="laptop", view="dashcam", progress=False, render_process=mode)
-            shutil.rmtree(out.parent, ignore_errors=True)
-            rates[mode].append(args.frames / c.wall)
-    inline, process = statistics.median(rates[False]), statistics.median(rates[True])
-    print()
-    print(f"collect() of {args.frames} frames, laptop conditions, one simulator process:")
-    print(f"| frames drawn and written | frames/s | x in place |\n|---|---:|---:|\n| in place | {inline:.1f} | 1.00 |\n"
-          f"| in a render process (collect's default) | {process:.1f} | {process / inline:.2f} |")
+    print(f"collect() of {args.frames} frames (laptop conditions, {args.view} view), {cores} cores here; "
+          f"bare: highway-env stepping the drive in as many processes at once")
+    print(f"| processes | collect frames/s | bare steps/s | collect / bare | x collect with 1 process |\n"
+          f"|---:|---:|---:|---:|---:|\n"
+          f"| 1 | {one:.1f} | {bare_one:.1f} | {one / bare_one:.2f} | 1.00 |\n"
+          f"| {n} | {many:.1f} | {bare_many:.1f} | {many / bare_many:.2f} | {many / one:.2f} |")
+    target = "met" if many / one >= 1.5 or n < 2 else "NOT met"
+    print(f"collect with {n} workers / one process = {many / one:.2f} (target >= 1.5 on 2 cores: {target}); "
+          f"projected paper preset ({PAPER_FRAMES:,} frames) at this rate: about {PAPER_FRAMES / many / 60:.0f} min")
 
 
 if __name__ == "__main__":

@@ -52,9 +52,17 @@ def atomic_write_bytes(path, writer, sync_dir: bool = True) -> None:
         fsync_dir(path.parent)
 
 
+class _Writes:
+    """A file seen only through ``write``: numpy then writes in chunks through it, so a full disk
+    raises the file's own ``OSError`` (with its errno) instead of numpy's short-write message."""
+
+    def __init__(self, f):
+        self.write = f.write
+
+
 def atomic_save_npy(path, array: np.ndarray, sync_dir: bool = True) -> None:
     """``np.save`` (never pickled) through :func:`atomic_write_bytes`."""
-    atomic_write_bytes(path, lambda f: np.save(f, array, allow_pickle=False), sync_dir)
+    atomic_write_bytes(path, lambda f: np.save(_Writes(f), array, allow_pickle=False), sync_dir)
 
 
 def atomic_write_json(path, obj) -> None:

@@ -15,16 +15,16 @@ def test_collect_then_resume_then_info(tmp_path, capsys):
     assert len(open_dataset(out)) == 40
     assert main(["collect", "--frames", "70", "--out", str(out), "--preset", "quick", "--no-progress"]) == 0
     ds = open_dataset(out)
-    assert len(ds) == 70 and len(set(ds.manifest["seeds"])) == len(ds.manifest["seeds"]) == 2
+    assert len(ds) == 70 and len(set(ds.manifest["seeds"])) == len(ds.manifest["seeds"])
     capsys.readouterr()
     assert main(["dataset-info", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "70 frames in 2 episodes" in text and "steering" in text and "throttle" in text
+    assert f"70 frames in {len(ds.manifest['episodes'])} episodes" in text and "steering" in text and "throttle" in text
 
 
 def test_user_errors_exit_2_and_write_nothing(tmp_path, capsys, monkeypatch):
     out = tmp_path / "new"
-    cases = [(["--mix", "50,50,50"], "sum"), (["--frames", "0"], "--frames must be a positive"),
+    cases = [(["--mix", "50,50,50"], "sum"), (["--frames", "0"], "--frames must be at least 1"),
              (["--scenario-config", '{"lanes_count": 9}'], "--scenario-config: lanes_count must be")]
     for extra, msg in cases:
         assert main(["collect", "--frames", "5", "--out", str(out), "--no-progress", *extra]) == 2

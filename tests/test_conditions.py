@@ -4,7 +4,9 @@ import json
 import pytest
 
 from e2e_course.cli import main
-from e2e_course.record.collect import ConditionBackends, check_conditions, collect
+from e2e_course.record.collect import collect
+from e2e_course.record.config import CollectConfig, check_conditions
+from e2e_course.record.expert import ConditionBackends
 from e2e_course.data.dataset import DatasetError
 from e2e_course.presets import CONDITIONS, get_preset
 
@@ -16,11 +18,11 @@ def _episodes(out):
 
 def test_episodes_cycle_the_conditions_and_resume_where_the_cycle_was(tmp_path):
     out = tmp_path / "ds"
-    collect(out, frames=60, preset="quick", episode_seconds=1, conditions=("course", "tight curves"), progress=False)
+    collect(out, CollectConfig.from_preset("quick", frames=60, episode_seconds=1, conditions=("course", "tight curves"), workers=1, progress=False))
     episodes, configs = _episodes(out)
     assert episodes == [(0, "course"), (1, "tight curves"), (2, "course"), (3, "tight curves")]
     assert configs["tight curves"] == {"vehicles_count": 12, "curve_radius_scale": 0.5, "s_bends": True}
-    collect(out, frames=75, preset="quick", episode_seconds=1, conditions="course,tight curves", progress=False)
+    collect(out, CollectConfig.from_preset("quick", frames=75, episode_seconds=1, conditions="course,tight curves", workers=1, progress=False))
     assert _episodes(out)[0][-1] == (4, "course")
 
 
@@ -53,7 +55,7 @@ def test_presets_name_known_conditions_and_quick_records_the_course_only():
 def test_an_unknown_condition_is_refused_naming_the_option_and_the_known_ones(tmp_path, capsys):
     with pytest.raises(DatasetError, match="--conditions: unknown condition 'fog'; expected names from: course, "
                                            "dense traffic, tight curves"):
-        collect(tmp_path / "ds", frames=10, preset="quick", conditions="course,fog", progress=False)
+        collect(tmp_path / "ds", CollectConfig.from_preset("quick", frames=10, conditions="course,fog", workers=1, progress=False))
     assert not (tmp_path / "ds").exists()
     assert main(["collect", "--out", str(tmp_path / "ds"), "--frames", "10", "--preset", "quick",
                  "--conditions", "snow"]) != 0

@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 
 from e2e_course.drive.backends.highway import HighwayBackend
-from e2e_course.record.collect import collect, side_camera_label
+from e2e_course.record.collect import collect
+from e2e_course.record.config import CollectConfig
+from e2e_course.record.expert import side_camera_label
 from e2e_course.controls import Controls
 from e2e_course.data.dataset import DatasetError, open_dataset
 from e2e_course.drive.drivers.expert import ExpertDriver
@@ -33,8 +35,7 @@ def test_side_camera_label_formula_and_sign():
 
 
 def test_collect_with_side_cameras_records_the_same_instants_tagged(tmp_path):
-    r = collect(tmp_path / "ds", frames=60, seed=0, preset="quick", episode_seconds=5, progress=False,
-                side_cameras=1.0)
+    r = collect(tmp_path / "ds", CollectConfig.from_preset("quick", frames=60, seed=0, episode_seconds=5, side_cameras=1.0, workers=1, progress=False))
     ds = open_dataset(tmp_path / "ds")
     assert r.per_strategy["side_camera"] == 40 and len(ds) == 60
     side, centre = ds.strategies == "side_camera", ds.strategies != "side_camera"
@@ -54,9 +55,9 @@ def test_collect_with_side_cameras_records_the_same_instants_tagged(tmp_path):
 def test_side_cameras_need_the_dashcam_and_views_do_not_mix_in_a_dataset(tmp_path):
     with pytest.raises(ViewError, match="side cameras need the dashcam"):
         HighwayBackend(view="heading", side_cameras=(-1.0, 1.0))
-    collect(tmp_path / "ds", frames=10, preset="quick", progress=False)
+    collect(tmp_path / "ds", CollectConfig.from_preset("quick", frames=10, workers=1, progress=False))
     with pytest.raises(DatasetError, match="recorded with view 'dashcam', this recording uses 'heading'"):
-        collect(tmp_path / "ds", frames=20, preset="quick", progress=False, view="heading")
+        collect(tmp_path / "ds", CollectConfig.from_preset("quick", frames=20, view="heading", workers=1, progress=False))
 
 
 def test_the_presets_side_cameras_are_the_default_and_0_or_a_top_down_view_turns_them_off(tmp_path):
@@ -69,7 +70,7 @@ def test_the_presets_side_cameras_are_the_default_and_0_or_a_top_down_view_turns
     assert PRESETS["quick"].cameras == 1 and PRESETS["quick"].collect_steps == PRESETS["quick"].collect_frames
     counts = {}
     for name, kw in {"default": {}, "off": {"side_cameras": 0}, "heading": {"view": "heading"}}.items():
-        collect(tmp_path / name, frames=30, preset=with_sides, progress=False, **kw)
+        collect(tmp_path / name, CollectConfig.from_preset(with_sides, frames=30, workers=1, **kw, progress=False))
         m = open_dataset(tmp_path / name).manifest
         counts[name] = (m["counts"]["per_strategy"].get("side_camera", 0), m["settings"]["side_cameras_m"])
     assert counts == {"default": (20, 1.0), "off": (0, None), "heading": (0, None)}

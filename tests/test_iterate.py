@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from e2e_course import presets
+from e2e_course.record.config import CollectConfig
 from e2e_course.record.collect import collect
 from e2e_course.data.dataset import open_dataset
 from e2e_course.experiments.iterations import run_iterations
@@ -19,7 +20,7 @@ def base(tmp_path, monkeypatch):
     torch.set_num_threads(1)
     p = replace(presets.PRESETS["quick"], collect_frames=120, episode_seconds=4, train_frames=80, val_frames=30,
                 epochs=1, batch_size=32, eval_episodes=2, eval_seconds=2, vehicles_count=4)
-    collect(tmp_path / "data", frames=p.collect_frames, preset=p, progress=False)
+    collect(tmp_path / "data", CollectConfig.from_preset(p, frames=p.collect_frames, workers=1, progress=False))
     done = train_one(tmp_path / "data", tmp_path / "pilotnet", TrainConfig.from_preset(p, model="pilotnet"),
                      progress=False, log=lambda m: None)
     return p, {"pilotnet": done["checkpoint"]}
@@ -54,7 +55,7 @@ def test_a_round_recorded_with_another_mix_is_refused(base, tmp_path):
     from e2e_course.experiments.iterations import mix_round
     p, _ = base
     root = tmp_path / "it"
-    collect(root / "round-1" / "data", frames=30, preset=p, mix="100,0,0", progress=False)
+    collect(root / "round-1" / "data", CollectConfig.from_preset(p, frames=30, mix="100,0,0", workers=1, progress=False))
     with pytest.raises(DatasetError, match="was recorded with mix .*this round asks for"):
         mix_round(root, 1, {"lane_center": 35.0, "recovery": 30.0, "braking": 35.0}, tmp_path / "data",
                   ["pilotnet"], p, 0, "dashcam", False, lambda m: None)

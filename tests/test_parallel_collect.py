@@ -1,32 +1,96 @@
-"""collect --workers: several simulator processes, one dataset, disjoint seeds, resumable, guarded."""
+"""collect with workers: one dataset layout for one process and many, disjoint seeds, resumable with
+any worker count, checked options, side cameras that do not depend on observer order."""
+import numpy as np
 import pytest
 
-from e2e_course.record.collect import collect
+from e2e_course.cli import main
 from e2e_course.data.dataset import DatasetError, open_dataset
+from e2e_course.drive.backends.highway import HighwayBackend
+from e2e_course.drive.drivers.expert import ExpertDriver
+from e2e_course.drive.loop import run_episode
+from e2e_course.presets import MAX_COLLECT_WORKERS, default_collect_workers
+from e2e_course.record.collect import collect
+from e2e_course.record.config import CollectConfig
+from e2e_course.record.expert import SideCameraRecorder
 from e2e_course.record.recorder import DatasetRecorder
 
 
-def test_two_workers_write_one_valid_dataset_with_disjoint_seeds_and_resume(tmp_path):
+def quick(**kw):
+    return CollectConfig.from_preset("quick", progress=False, **{"episode_seconds": 3, **kw})
+
+
+def test_one_layout_that_two_workers_write_and_one_or_three_resume(tmp_path):
     out = tmp_path / "ds"
-    r = collect(out, frames=90, workers=2, preset="quick", episode_seconds=3, progress=False)
+    r = collect(out, quick(frames=90, workers=2))
     ds = open_dataset(out)
-    assert r.frames == len(ds) == 90 and len(ds.roots) == 2
-    seeds = [set(open_dataset(root).manifest["seeds"]) for root in ds.roots]
-    assert seeds[0] and seeds[1] and not seeds[0] & seeds[1]
-    assert len(set(ds.episodes.tolist())) == len(ds.manifest["episodes"])      # episodes stay distinct
-    again = collect(out, frames=120, workers=2, preset="quick", episode_seconds=3, progress=False)
-    assert again.frames == 120 and again.new_frames == 30 and len(open_dataset(out)) == 120
-    with pytest.raises(DatasetError, match="was collected with 2 workers; pass --workers 2"):
-        collect(out, frames=150, workers=3, preset="quick", progress=False)
+    assert r.frames == len(ds) == 90 and ds.roots == [out]
+    assert sorted(e["episode"] for e in ds.manifest["episodes"]) == [0, 1]
+    assert sorted(ds.manifest["seeds"]) == [0, 1]                      # worker k drives seeds k, k + 2, ...
+    assert "workers/" not in (out / "manifest.json").read_text()
+    again = collect(out, quick(frames=120, workers=1))
+    assert again.frames == 120 and again.new_frames == 30
+    more = collect(out, quick(frames=150, workers=3))
+    ds = open_dataset(out)
+    assert more.new_frames == 30 and len(ds) == 150
+    episodes = [e["episode"] for e in ds.manifest["episodes"]]
+    seeds = ds.manifest["seeds"]
+    assert len(set(episodes)) == len(episodes) and len(set(seeds)) == len(seeds)
+    assert len(set(ds.episodes.tolist())) == len(episodes)            # episodes stay distinct
+    per_episode = {e["episode"]: e["frames"] for e in ds.manifest["episodes"]}
+    assert sum(per_episode.values()) == 150
+    assert sorted((out / "shards").iterdir()) == sorted(p for s in ds.manifest["shards"]
+                                                        for p in (out / "shards").glob(f"{s['name']}.*"))
 
 
-def test_a_folder_being_written_is_refused_to_a_second_writer(tmp_path):
-    first = DatasetRecorder(tmp_path / "ds", (4, 4, 3), "highway", 10.0)
-    lock = tmp_path / "ds" / ".writer.lock"
-    lock.write_text("1")                       # as if process 1 (always alive) were writing it
-    with pytest.raises(DatasetError, match="being written by another recording \\(process 1\\)"):
-        DatasetRecorder(tmp_path / "ds", (4, 4, 3), "highway", 10.0)
-    lock.write_text("999999999")               # a writer that died: its lock is taken over
+def test_default_workers_are_one_per_core_up_to_four():
+    assert 1 <= default_collect_workers() <= MAX_COLLECT_WORKERS == 4
+    assert CollectConfig.from_preset("quick").workers == default_collect_workers()
+
+
+def test_a_recorder_this_process_left_open_is_taken_over(tmp_path):
+    stale = DatasetRecorder(tmp_path / "ds", (4, 4, 3), "highway", 10.0)      # a notebook cell that stopped
     DatasetRecorder(tmp_path / "ds", (4, 4, 3), "highway", 10.0).close()
-    assert not lock.exists()
-    first.close()
+    assert not stale._lock.lock.is_locked
+
+
+@pytest.mark.parametrize("option, value, wanted", [
+    ("--frames", "0", "--frames must be at least 1, got 0"),
+    ("--workers", "0", "--workers must be from 1 to 64, got 0"),
+    ("--workers", "500", "--workers must be from 1 to 64, got 500"),
+    ("--seed", "-1", "--seed must be from 0 to 2147483647, got -1"),
+    ("--side-cameras", "5", "--side-cameras must be an offset in metres from 0 to 2, got 5.0"),
+    ("--side-cameras", "nan", "--side-cameras must be an offset in metres from 0 to 2, got nan"),
+    ("--mix", "50,50,50", "sum to 150, expected 100"),
+])
+def test_numeric_options_are_range_checked_before_anything_is_written(tmp_path, capsys, option, value, wanted):
+    out = tmp_path / "ds"
+    assert main(["collect", "--out", str(out), "--preset", "quick", option, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and wanted in err[0], err
+    assert not out.exists()
+
+
+def test_config_settings_are_checked_and_named():
+    with pytest.raises(DatasetError, match="episode_seconds must be a positive number of seconds, got -2"):
+        quick(episode_seconds=-2)
+    with pytest.raises(DatasetError, match="unknown setting 'frame'"):
+        CollectConfig.from_preset("quick", frame=10)
+    with pytest.raises(DatasetError, match="--side-cameras needs --view dashcam"):
+        quick(side_cameras=1.0, view="heading")
+
+
+def test_side_camera_frames_do_not_depend_on_the_observer_order(tmp_path):
+    rows = {}
+    for order in ("recorder first", "side cameras first"):
+        backend = HighwayBackend(scenario={"vehicles_count": 4}, side_cameras=(-1.0, 1.0))
+        rec = DatasetRecorder(tmp_path / order, backend.frame_shape, backend.name, backend.fps)
+        observers = [rec, SideCameraRecorder(rec)]
+        run_episode(backend, ExpertDriver(mix="100,0,0", seed=0), observers[::-1] if "side" in order else observers,
+                    seed=0, max_steps=12)
+        rec.close()
+        backend.close()
+        ds = open_dataset(tmp_path / order)
+        key = np.lexsort((ds.meta["lateral_offset"], ds.meta["strategy"], ds.meta["step"]))
+        rows[order] = (ds.meta[key], ds.controls[key])
+    a, b = rows.values()
+    assert len(a[0]) == 36 and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])

@@ -41,7 +41,7 @@ def collect(out, config: CollectConfig | None = None) -> CollectResult:
     config = config or CollectConfig.from_preset()
     root = Path(out)
     refuse_old_layout(root)
-    prepare_folder(root)
+    prepare_folder(root, (config.frames - frames_in(root)) * config.frame_bytes())
     lock = WriterLock(root)
     try:
         manifest = open_for_writing(root, config)
@@ -70,15 +70,25 @@ def refuse_old_layout(root: Path) -> None:
                                "choose another --out")
 
 
+def frames_in(root: Path) -> int:
+    """The frames the dataset at ``root`` says it holds (0 for none, or a manifest that cannot be read)."""
+    try:
+        return int(json.loads((root / MANIFEST).read_text())["counts"]["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
 def open_for_writing(root: Path, config: CollectConfig) -> dict | None:
     """The dataset's manifest checked against ``config`` (view, frame encoding) and tidied (temp
     files, unlisted shards, leftover chunks merged), or None for a new dataset."""
     if (root / MANIFEST).exists():
         m = read_manifest(root)
-        old_view = m.get("settings", {}).get("view")
-        if m["backend"] != "highway" or (old_view is not None and dataset_view(m) != config.view):
-            raise DatasetError(f"{root / MANIFEST}: existing dataset was recorded with {m['backend']} view "
-                               f"{dataset_view(m)!r}, this recording uses {config.view!r}; choose another --out")
+        if m["backend"] != "highway":
+            raise DatasetError(f"{root / MANIFEST}: existing dataset is from backend {m['backend']!r}, "
+                               "not 'highway'; choose another --out")
+        if m.get("settings", {}).get("view") not in (None, config.view):
+            raise DatasetError(f"{root / MANIFEST}: existing dataset was recorded with view {dataset_view(m)!r}, "
+                               f"this recording uses {config.view!r}; choose another --out")
         if config.frame_encoding not in (None, frame_encoding(m)):
             raise DatasetError(f"{root}: holds {frame_encoding(m)} frames, this recording asks for "
                                f"{config.frame_encoding}; choose another --out")
@@ -89,7 +99,7 @@ def tidy_dataset(root: Path) -> dict | None:
     """Verify the totals of the dataset at ``root`` and tidy it for a new recording: temp files and
     unlisted shards removed, leftover chunks merged (the caller holds the writer lock)."""
     if not (root / MANIFEST).exists():
-        tidy(root, None)
+        tidy(root)
         return None
     manifest = read_manifest(root)
     verify_totals(root, manifest)

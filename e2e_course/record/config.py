@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from ..data.dataset import FRAME_ENCODINGS, DatasetError
+from ..data.dataset import FRAME_ENCODINGS, META_DTYPE, DatasetError
 from ..drive.drivers.expert import parse_mix
 from ..presets import CONDITIONS, DEFAULT_VIEW, default_collect_workers, get_preset
-from ..sim.views import VIEWS
+from ..sim.camera import Camera
+from ..sim.views import TOPDOWN_SHAPE, VIEWS
 
 LABEL_MODES = ("corrective", "executed")
 MAX_WORKERS = 64
@@ -82,6 +83,11 @@ class CollectConfig:
             raise DatasetError(f"--frame-encoding must be one of {', '.join(FRAME_ENCODINGS)}, "
                                f"got {self.frame_encoding!r}")
         set_("side_cameras", _side_cameras(self.side_cameras, self.view))
+
+    def frame_bytes(self) -> int:
+        """Bytes one raw frame takes on disk with its label and metadata row."""
+        h, w, c = (Camera.height, Camera.width, 3) if self.view == "dashcam" else TOPDOWN_SHAPE
+        return h * w * c + 8 + META_DTYPE.itemsize
 
     def but(self, **changes) -> CollectConfig:
         """The same config with ``changes`` (checked again)."""

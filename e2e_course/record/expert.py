@@ -154,7 +154,7 @@ def record_share(root, config: CollectConfig, share: Share, should_stop, show=No
         for k, n in share.per_strategy.items():     # a resume keeps the mix on target
             if k in driver.frames:
                 driver.frames[k] = n
-        done = lambda: recorder.new_frames + len(recorder.buffer) >= share.frames or should_stop()  # noqa: E731
+        done = lambda: recorder.new_frames + len(recorder.buffer) >= share.frames or should_stop()
         episode, seed, lanes = share.first_episode, share.first_seed, getattr(backend, "lanes_count", 1)
         try:
             while not done():

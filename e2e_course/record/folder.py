@@ -18,6 +18,7 @@ import os
 import re
 import shutil
 from pathlib import Path
+from typing import ClassVar
 
 from filelock import FileLock, Timeout
 
@@ -35,10 +36,17 @@ WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPE
 
 class WriterLock:
     """``root`` written by this process alone: taken before anything is written, released by
-    :meth:`release` or by the process's death. A second writer is refused naming the first."""
+    :meth:`release` or by the process's death. A second writer is refused naming the first; a
+    lock this process still holds (a notebook cell that stopped without closing its recorder)
+    is taken over, as a dead process's would be."""
+
+    held: ClassVar[dict] = {}          # folder -> the WriterLock this process holds on it
 
     def __init__(self, root: Path):
         self.root = Path(root)
+        key = self.root.resolve()
+        if key in WriterLock.held:
+            WriterLock.held.pop(key).release()
         self.lock = FileLock(self.root / LOCK, timeout=0)
         try:
             self.lock.acquire()
@@ -51,11 +59,20 @@ class WriterLock:
         except BaseException:
             self.lock.release()
             raise
+        WriterLock.held[key] = self
 
     def release(self) -> None:
         if self.lock.is_locked:
             (self.root / PID_FILE).unlink(missing_ok=True)
             self.lock.release()
+        if WriterLock.held.get(self.root.resolve()) is self:
+            del WriterLock.held[self.root.resolve()]
+
+
+def remove_lock_files(root: Path) -> None:
+    """The lock files of a folder that is being removed because nothing was recorded into it."""
+    for path in (root / LOCK, root / MANIFEST_LOCK):
+        path.unlink(missing_ok=True)
 
 
 def _owner(root: Path) -> str:
@@ -97,9 +114,10 @@ def manifest_lock(root: Path) -> FileLock:
     return FileLock(Path(root) / MANIFEST_LOCK, timeout=60)
 
 
-def prepare_folder(root: Path) -> None:
+def prepare_folder(root: Path, need: int | None = None) -> None:
     """Create ``root/shards`` and check it can be written; refuse a non-empty folder that holds
-    neither a dataset nor only this course's partial files."""
+    neither a dataset nor only this course's partial files. ``need``: the bytes the recording
+    will write, named when the folder cannot be written."""
     if root.exists() and not root.is_dir():
         raise DatasetError(f"{root}: exists and is not a folder")
     if root.is_dir() and not (root / MANIFEST).exists():
@@ -113,7 +131,8 @@ def prepare_folder(root: Path) -> None:
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
-        raise DatasetError(f"{root}: output folder cannot be written ({exc.strerror or exc})") from None
+        wanted = f"; the recording needs about {need:,} bytes there" if need else ""
+        raise DatasetError(f"{root}: output folder cannot be written ({exc.strerror or exc}){wanted}") from None
 
 
 def _course_file(path: Path) -> bool:
@@ -123,7 +142,7 @@ def _course_file(path: Path) -> bool:
     return path.is_file() and COURSE_FILES.fullmatch(path.name) is not None
 
 
-def tidy(root: Path, manifest: dict | None) -> None:
+def tidy(root: Path, manifest: dict | None = None) -> None:
     """Delete what a crash left: temp files, and shard files ``manifest`` does not list (all of
     them when there is no manifest yet). Only the holder of the writer lock calls this."""
     encoding = frame_encoding(manifest or {})

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..data.dataset import MANIFEST, SHARD_DIR, DatasetError, read_manifest
 from ..drive.loop import Observer, run_episode
+from .folder import remove_lock_files
 from .recorder import DatasetRecorder
 
 PAPER_STRATEGIES = ("lane_center", "recovery", "braking")
@@ -113,6 +114,7 @@ def remove_if_empty(out) -> None:
     root = Path(out)
     if (root / MANIFEST).exists():
         return
+    remove_lock_files(root)
     for d in (root / SHARD_DIR, root):
         try:
             d.rmdir()

@@ -156,7 +156,7 @@ def merge_leftover_chunks(root: Path, manifest: dict) -> None:
     """Merge the chunk shards a stopped or crashed recording left listed into one shard (the
     writer lock's holder does this before anyone records)."""
     chunks = [s for s in manifest["shards"] if s["name"].startswith("chunk-")]
-    if len(chunks) < 2:
+    if not chunks:
         return
     encoding = frame_encoding(manifest)
     entry = write_shard(root, encoding, chunks, shard_number(manifest))
@@ -259,7 +259,7 @@ class DatasetRecorder(Observer):
     def _open(self, backend: str, fps: float, encoding: str | None, tidy_up: bool) -> dict:
         if not (self.root / MANIFEST).exists():
             if tidy_up:
-                tidy(self.root, None)
+                tidy(self.root)
             manifest = new_manifest(backend, self.frame_shape, fps)
             manifest["frame_encoding"] = encoding or "raw"
             return manifest
@@ -359,9 +359,10 @@ class DatasetRecorder(Observer):
             self.compact()
 
     def compact(self) -> None:
-        """Merge this writer's chunks into one shard: write it, point the manifest at it, delete them."""
+        """Merge this writer's chunks into one shard (a lone chunk too: a shard is what a finished episode
+    leaves): write it, point the manifest at it, delete them."""
         chunks, self._chunks = self._chunks, []
-        if self._failed or len(chunks) < 2:
+        if self._failed or not chunks:
             return
         encoding = frame_encoding(self.manifest)
         with self._writing():

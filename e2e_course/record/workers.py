@@ -11,6 +11,7 @@ with its buffer written; a worker that dies is named in one line and the others 
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import multiprocessing
 import os
 import signal
@@ -46,7 +47,7 @@ class StopSignals:
         self.signum: int | None = None
         self._old: dict = {}
 
-    def __enter__(self) -> StopSignals:
+    def __enter__(self) -> StopSignals:  # noqa: PYI034
         if threading.current_thread() is threading.main_thread():
             for s in (signal.SIGINT, signal.SIGTERM):
                 self._old[s] = signal.signal(s, self._note)
@@ -172,7 +173,7 @@ def die_with_parent() -> None:
     """Linux: the kernel sends this process SIGTERM when its parent dies."""
     if sys.platform.startswith("linux"):
         try:
-            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+            ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
         except (OSError, AttributeError):
             pass
 
@@ -182,7 +183,7 @@ def worker_main(root: str, config: CollectConfig, share: Share, k: int, parent: 
     the current frame; a failure goes to the parent as one line and exit code 1."""
     die_with_parent()
     with StopSignals() as stop:
-        orphaned = lambda: os.getppid() != parent           # noqa: E731  (the parent died before prctl)
+        orphaned = lambda: os.getppid() != parent
         lock = worker_lock(Path(root), k)
         try:
             record_share(Path(root), config, share, lambda: stop() or orphaned(),
@@ -190,7 +191,7 @@ def worker_main(root: str, config: CollectConfig, share: Share, k: int, parent: 
         except CourseError as exc:
             outbox.send(str(exc))
             sys.exit(1)
-        except Exception as exc:           # a bug: its place, on one line, for the report
+        except Exception as exc:  # noqa: BLE001  (a bug: its place, on one line, for the report)
             where = traceback.extract_tb(exc.__traceback__)[-1]
             outbox.send(f"{type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno})")
             sys.exit(1)
