@@ -63,7 +63,8 @@ class Run:
         self.proc.wait(timeout=120)
         self.reader.join(timeout=10)
         last = [line for line in re.split(rb"[\r\n]", self.text) if line.strip() and not COUNT.search(line)]
-        return f"exit {self.proc.returncode}" + (f": {last[-1].decode()[-70:]}" if last else "")
+        said = last[-1].decode().replace(str(self.out), "DIR").split(": ", 1)[-1] if last else ""
+        return f"exit {self.proc.returncode}" + (f": {said[:110]}" if said else "")
 
 
 def wait_gone(pids, seconds: float = 60) -> None:
@@ -98,7 +99,10 @@ def crash(kind: str, workers: int, args, folder: Path) -> tuple:
     again = subprocess.run([sys.executable, "-m", "e2e_course", "collect", "--out", str(out), "--preset", "quick",
                             "--frames", str(kept + 30), "--workers", str(workers), "--no-progress"], env=ENV,
                            capture_output=True, text=True, check=False)
-    resumed = f"+{len(open_dataset(out)) - kept} frames" if again.returncode == 0 else again.stderr.strip()[-60:]
+    resumed = f"+{len(open_dataset(out)) - kept} frames" if again.returncode == 0 else "refused"
+    if kind == "disk full":
+        resumed = "refused while full: " + again.stderr.strip().replace(str(out), "DIR").split(": ", 2)[-1][:60]
+        shutil.rmtree(out)               # room for the next row
     return kind, "1 process" if workers == 1 else f"{workers} workers", shown, kept, max(shown - kept, 0), ended, resumed
 
 

@@ -12,7 +12,8 @@ def dataset_info(root) -> str:
     """The text ``e2e-course dataset-info`` prints: counts, strategy mix, label histograms, balance."""
     ds = open_dataset(root)
     m, n = ds.manifest, len(ds)
-    lines = [f"dataset {ds.root}", f"  backend {m['backend']}, view {dataset_view(m)}, frame "
+    named = ", ".join(map(str, root)) if isinstance(root, (list, tuple)) else str(root)     # as the user gave it
+    lines = [f"dataset {named}", f"  backend {m['backend']}, view {dataset_view(m)}, frame "
              f"{tuple(m['frame_shape'])} uint8, {n} frames in {len(m['episodes'])} episodes, {len(m['shards'])} shards",
              f"  collisions {m['collisions']}, unintended lane departures {m['unintended_lane_departures']}",
              "strategy mix:"]
