@@ -248,6 +248,11 @@ def test_a_full_disk_is_one_line_naming_the_folder_and_bytes_and_keeps_what_was_
     assert len(err) == 1 and f"{out}: disk full" in err[0] and "more needed" in err[0], err
     kept = assert_intact(out)
     assert 0 < kept < 200 and f"the {kept:,} frames written so far are kept" in err[0]
+    assert main(["collect", "--out", str(out), "--preset", "quick", "--frames", "200", "--workers", "1",
+                 "--no-progress"]) == 2                   # still full: the resume says so in one line too
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{out}: disk full" in err[0], err
+    assert len(open_dataset(out)) == kept
 
 
 def test_a_read_only_folder_is_one_line_naming_the_folder_and_bytes(small_disk, capsys):

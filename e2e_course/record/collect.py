@@ -15,7 +15,7 @@ from pathlib import Path
 from ..data.dataset import MANIFEST, DatasetError, dataset_view, frame_encoding, read_manifest, verify_totals
 from .config import CollectConfig
 from .expert import Share
-from .folder import WriterLock, prepare_folder, tidy
+from .folder import WRITE_ERRORS, WriterLock, prepare_folder, tidy, write_failure
 from .recorder import merge_leftover_chunks
 from .workers import record_here, record_in_workers
 
@@ -44,7 +44,13 @@ def collect(out, config: CollectConfig | None = None) -> CollectResult:
     prepare_folder(root, (config.frames - frames_in(root)) * config.frame_bytes())
     lock = WriterLock(root)
     try:
-        manifest = open_for_writing(root, config)
+        try:
+            manifest = open_for_writing(root, config)
+        except OSError as exc:            # merging a crash's leftover chunks on a full or read-only disk
+            if exc.errno not in WRITE_ERRORS:
+                raise
+            raise write_failure(root, exc, (config.frames - frames_in(root)) * config.frame_bytes(),
+                                frames_in(root)) from None
         have = manifest["counts"]["frames"] if manifest else 0
         shares = plan(manifest, config)
         if len(shares) == 1:
