@@ -84,7 +84,8 @@ def run_job(job: dict) -> dict:
     driver = make_driver(job["spec"], job.get("threads"))
     gallery = FailureGallery(job["gallery"], job["driver"], backends[0].fps, saliency=gallery_saliency(job, driver)) \
         if job.get("gallery") else None
-    batch = job.get("batch") or config.batch or auto_batch(driver, backends[0].frame_shape, len(todo))
+    batch = job.get("batch") or job["spec"].get("batch") or config.batch or \
+        auto_batch(driver, backends[0].frame_shape, len(todo))
     backends += [make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
                  for _ in range(min(batch, len(todo)) - 1)]
 

@@ -35,6 +35,7 @@ from ..learn.train import TrainConfig
 from ..learn.train_one import train_one
 from ..presets import DEFAULT_MIX, DEFAULT_VIEW, Preset, get_preset
 from ..record.collect import collect
+from ..record.config import CollectConfig
 from ..record.recorder import DatasetRecorder
 from ..report.figures import display_name, plot_iterations, pyplot
 from ..sim.scenarios import DAGGER_SEED_BASE, MIX_SEED_BASE, level_names
@@ -138,8 +139,8 @@ def mix_round(root: Path, r: int, mix: dict, base_data, models: list, config: It
     _check_mix(root / f"round-{r}" / "data", mix)
     frames = config.sizes.collect_frames // 2
     log(f"      mix round {r}: collect {frames} frames with mix {mix}")
-    collect(root / f"round-{r}" / "data", frames=frames, seed=MIX_SEED_BASE * r, mix=mix,
-            preset=config.sizes, view=config.view, progress=config.progress)
+    collect(root / f"round-{r}" / "data", CollectConfig.from_preset(
+        config.sizes, frames=frames, seed=MIX_SEED_BASE * r, mix=mix, view=config.view, progress=config.progress))
     data = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
     return {k: _train(data, k, root / f"round-{r}" / k, config, log) for k in models}
 

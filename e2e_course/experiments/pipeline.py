@@ -24,6 +24,7 @@ from ..learn.train_one import train_one
 from ..learn.weights import cache_path
 from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, get_preset
 from ..record.collect import collect
+from ..record.config import CollectConfig
 from ..report.figures import display_name
 from ..report.run_report import write_report
 from ..sim.scenarios import level_names
@@ -108,7 +109,8 @@ def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(),
     sizes, out, view, seed = config.sizes, Path(out), config.view, config.seed
     out.mkdir(parents=True, exist_ok=True)
     log(f"[1/5] collect {sizes.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
-    recorded = collect(out / "data", frames=sizes.collect_frames, seed=seed, preset=sizes, view=view, progress=config.progress)
+    recorded = collect(out / "data", CollectConfig.from_preset(sizes, seed=seed, view=view, workers=config.workers,
+                                                               progress=config.progress))
     log(f"      {recorded.frames} frames, {recorded.episodes} episodes, mix {recorded.per_strategy}")
     kinds, notes = plan_models(config.weights, config.allow_random_init)
     for note in notes:

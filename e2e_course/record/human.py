@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..data.dataset import MANIFEST, SHARD_DIR, DatasetError, read_manifest
 from ..drive.loop import Observer, run_episode
+from .folder import remove_lock_files
 from .recorder import DatasetRecorder
 
 PAPER_STRATEGIES = ("lane_center", "recovery", "braking")
@@ -68,8 +69,7 @@ def check_folder(out, backend, settings: dict | None = None) -> None:
 
 
 def record_human(backend, out, driver=None, episodes: int = 1, duration: float | None = None,
-                 max_steps: int | None = None, seeds=None, extra: dict | None = None,
-                 on_failure: str = "stop"):
+                 seeds=None, extra: dict | None = None, on_failure: str = "stop"):
     """Drive ``episodes`` episodes with ``driver`` (default: a GamepadDriver) and record them.
 
     A crash or lane departure (highway-env) ends that episode (``on_failure``); quitting
@@ -91,7 +91,7 @@ def record_human(backend, out, driver=None, episodes: int = 1, duration: float |
         for i in range(episodes):
             seed = None if seeds is None else seeds[i]
             s = run_episode(backend, driver, [recorder], seed=seed, episode=recorder.next_episode,
-                            duration=duration, max_steps=max_steps, on_failure=on_failure)
+                            duration=duration, on_failure=on_failure)
             summaries.append(s)
             if s.ended_by in ("driver", "backend"):
                 break
@@ -114,6 +114,7 @@ def remove_if_empty(out) -> None:
     root = Path(out)
     if (root / MANIFEST).exists():
         return
+    remove_lock_files(root)
     for d in (root / SHARD_DIR, root):
         try:
             d.rmdir()
