@@ -20,11 +20,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import CourseError
 from ..presets import INTERVENTION_COST_S
 from .backends.base import Backend, Observation
 from .drivers.base import Driver, DriverOutput
 
 FAILURE_POLICIES = ("stop", "reset", "ignore")
+class LoopError(CourseError, ValueError):
+    """An episode rule outside what the loop knows."""
+
+
 FAILURE_COUNTS = ("collisions", "lane_departures", "driver_failures", "interventions")   # each is a failure
 
 
@@ -79,10 +84,25 @@ class Observer:
 
     def close(self) -> None: ...
 
+    def should_stop(self) -> bool:
+        """Polled before every step: True ends the episode (``ended_by == "observer"``), e.g. a
+        recorder that holds enough frames."""
+        return False
+
     def lane(self) -> Observer:
         """An observer like this one for another episode driven at the same time
         (:mod:`~e2e_course.drive.lockstep`). Observers that keep per-episode state override it."""
         raise TypeError(f"{type(self).__name__} watches one episode at a time; drive with batch 1")
+
+
+class StopWhen(Observer):
+    """An observer that ends the episode as soon as ``condition()`` is true."""
+
+    def __init__(self, condition):
+        self.condition = condition
+
+    def should_stop(self) -> bool:
+        return bool(self.condition())
 
 
 @dataclass(frozen=True)
@@ -95,7 +115,7 @@ class EpisodeRules:
 
     def __post_init__(self):
         if self.on_failure not in FAILURE_POLICIES:
-            raise ValueError(f"on_failure must be one of {FAILURE_POLICIES}, got {self.on_failure!r}")
+            raise LoopError(f"on_failure must be one of {', '.join(FAILURE_POLICIES)}, got {self.on_failure!r}")
 
 
 class EpisodeRun:
@@ -108,9 +128,9 @@ class EpisodeRun:
     """
 
     def __init__(self, backend: Backend, driver: Driver, observers=(), seed: int | None = None, episode: int = 0,
-                 rules: EpisodeRules = EpisodeRules(), should_stop=None):
+                 rules: EpisodeRules = EpisodeRules()):
         self.backend, self.driver, self.observers = backend, driver, list(observers)
-        self.rules, self.should_stop = rules, should_stop
+        self.rules = rules
         self.summary = EpisodeSummary(episode=episode, seed=seed)
         self.observation: Observation | None = None
         self.done = self._started = self._finished = False
@@ -152,7 +172,7 @@ class EpisodeRun:
             self.done = True
         elif rules.duration is not None and self.observation.status.time >= rules.duration - 1e-9:
             self.done = True
-        elif self.should_stop is not None and self.should_stop():
+        elif any(o.should_stop() for o in self.observers):
             summary.ended_by, self.done = "observer", True
         return self.done
 
@@ -200,17 +220,16 @@ class EpisodeRun:
 
 def run_episode(backend: Backend, driver: Driver, observers=(), seed: int | None = None,
                 episode: int = 0, duration: float | None = None, max_steps: int | None = None,
-                on_failure: str = "stop", should_stop=None) -> EpisodeSummary:
+                on_failure: str = "stop") -> EpisodeSummary:
     """Drive one episode and return its summary.
 
     ``duration`` (simulated s) and ``max_steps`` bound it; ``on_failure`` says what a
     collision or complete lane departure does: ``stop`` the episode (time to first
     failure), ``reset`` the car to its lane centre and go on (an intervention, for the
-    autonomy metric), or ``ignore`` it. ``should_stop()`` is polled each step (e.g. a
-    recorder that has enough frames).
+    autonomy metric), or ``ignore`` it. An observer ends it early when its ``should_stop()``
+    says so (:class:`StopWhen`: e.g. a recorder that has enough frames).
     """
-    run = EpisodeRun(backend, driver, observers, seed, episode, EpisodeRules(duration, max_steps, on_failure),
-                     should_stop)
+    run = EpisodeRun(backend, driver, observers, seed, episode, EpisodeRules(duration, max_steps, on_failure))
     try:
         done = run.start()
         while not done:

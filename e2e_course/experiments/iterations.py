@@ -26,7 +26,7 @@ from ..drive.backends import make_backend
 from ..drive.drivers.dagger import DaggerDriver, beta_schedule
 from ..drive.drivers.expert import ExpertDriver
 from ..drive.drivers.model import ModelDriver
-from ..drive.loop import run_episode
+from ..drive.loop import StopWhen, run_episode
 from ..evaluation.benchmark import model_spec, run_suite
 from ..evaluation.metrics import EvalConfig, propose_mix
 from ..evaluation.stats import Bootstrap, summarise
@@ -93,8 +93,9 @@ def dagger_rollouts(out, checkpoint, frames: int, beta: float, seed: int, preset
     episode, next_seed = recorder.next_episode, seed + recorder.next_episode
     try:
         while recorder.frames_recorded < frames:
-            run_episode(backend, driver, [recorder], seed=next_seed, episode=episode, duration=preset.episode_seconds,
-                        on_failure="reset", should_stop=lambda: recorder.frames_recorded >= frames)
+            enough = StopWhen(lambda: recorder.frames_recorded >= frames)
+            run_episode(backend, driver, [recorder, enough], seed=next_seed, episode=episode,
+                        duration=preset.episode_seconds, on_failure="reset")
             episode, next_seed = episode + 1, next_seed + 1
     finally:
         recorder.close()

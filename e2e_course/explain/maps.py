@@ -23,7 +23,7 @@ from ..data.dataset import dataset_view, open_dataset
 from ..data.preprocess import PreprocessConfig, preprocess_batch
 from ..drive.backends import make_backend
 from ..drive.drivers.expert import ExpertDriver, parse_mix
-from ..drive.loop import Observer, run_episode
+from ..drive.loop import Observer, StopWhen, run_episode
 from ..learn.checkpoint import load_model
 from ..learn.models import DISPLAY_NAMES
 from ..plotting import pyplot
@@ -200,8 +200,8 @@ def drive_expert(seed: int = 0, per_strategy: int = 8, every: int = 5, mix=None,
         driver = ExpertDriver(mix=mix, seed=seed)
         for episode in range(EXPERT_DRIVE_EPISODES):
             backend.start_lane = episode % backend.lanes_count
-            run_episode(backend, driver, [observer], seed=seed + episode, episode=episode,
-                        duration=p.episode_seconds, on_failure="stop", should_stop=lambda: observer.done)
+            run_episode(backend, driver, [observer, StopWhen(lambda: observer.done)], seed=seed + episode,
+                        episode=episode, duration=p.episode_seconds, on_failure="stop")
             if observer.done:
                 break
     finally:

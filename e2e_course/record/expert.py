@@ -15,7 +15,7 @@ from tqdm.auto import tqdm
 from ..controls import STEERING_MAX, Controls
 from ..drive.backends import make_backend
 from ..drive.drivers.expert import WHEELBASE, ExpertDriver
-from ..drive.loop import Observer, run_episode
+from ..drive.loop import Observer, StopWhen, run_episode
 from ..sim.env import STEERING_RANGE
 from ..sim.scenarios import CONDITIONS
 from .config import CollectConfig
@@ -162,8 +162,8 @@ def record_share(root, config: CollectConfig, share: Share, should_stop, show=No
                 recorder.episode_tags = worlds.tags(episode)
                 if hasattr(backend, "start_lane"):
                     backend.start_lane = episode % lanes
-                run_episode(backend, driver, observers, seed=seed, episode=episode,
-                            duration=config.episode_seconds, on_failure="stop", should_stop=done)
+                run_episode(backend, driver, [*observers, StopWhen(done)], seed=seed, episode=episode,
+                            duration=config.episode_seconds, on_failure="stop")
                 episode, seed = episode + share.stride, seed + share.stride
         finally:
             recorder.close()

@@ -34,8 +34,12 @@ def clamp(x: float, lo: float, hi: float) -> float:
     return float(min(max(x, lo), hi))
 
 
-class MixError(CourseError, ValueError):
-    pass
+class ExpertError(CourseError, ValueError):
+    """A setting of the scripted expert outside its range."""
+
+
+class MixError(ExpertError):
+    """A strategy mix that does not parse or add up."""
 
 
 def parse_mix(mix) -> dict[str, float]:
@@ -67,7 +71,7 @@ class ExpertDriver(Driver):
                  steer_rate: float = 45.0, noise: float = 1.0, seed: int | None = None,
                  steering_range: float = 0.05):
         if label_mode not in LABEL_MODES:
-            raise ValueError(f"label_mode must be one of {LABEL_MODES}, got {label_mode!r}")
+            raise ExpertError(f"label_mode must be one of {', '.join(LABEL_MODES)}, got {label_mode!r}")
         self.mix = parse_mix(mix)
         self.label_mode = label_mode
         self.cruise_range = cruise_speed
@@ -148,7 +152,7 @@ class ExpertDriver(Driver):
     def act(self, obs: Observation) -> DriverOutput:
         s = obs.status
         if s.lateral_offset is None:
-            raise ValueError("the expert needs ground-truth lane state (a highway-env backend)")
+            raise ExpertError("the expert drives from ground-truth lane state: give it a highway-env backend, not a screen")
         t = s.time
         if self.strategy == "recovery" and self.phase == "drift" and t >= self.until:
             self.phase, self.until = "recover", t + 5.0       # a drift that ran out of time still recovers
