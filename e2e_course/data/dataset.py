@@ -7,6 +7,7 @@ dataset (85,000 frames, under 4 GB) is never read into memory at once.
 from __future__ import annotations
 
 import bisect
+import glob
 import json
 import os
 from dataclasses import dataclass
@@ -264,7 +265,6 @@ def open_dataset(root, mmap: bool = True) -> DrivingDataset:
 
 def expand_folders(root) -> list:
     """Folders named by ``root``: one path, a list, or glob patterns (``runs/*/data``), in order."""
-    import glob
     items = root if isinstance(root, (list, tuple)) else [root]
     out = []
     for item in items:

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from ..errors import CourseError
+from ..sim.camera import Camera
 from .dataset import dataset_view
 
 COLOURS = ("yuv", "rgb", "rgb_imagenet")
@@ -125,7 +126,6 @@ def default_config(frame_shape, view: str = "dashcam", colour: str = "yuv") -> P
     """
     h, w = int(frame_shape[0]), int(frame_shape[1])
     if view == "dashcam":
-        from ..sim.camera import Camera
         top, bottom = Camera(width=w, height=h).crop_rows()
         return PreprocessConfig(top=top, bottom=bottom, colour=colour)
     if view in ("heading", "world"):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -21,6 +22,7 @@ from pathlib import Path
 from ..drive.backends import make_backend
 from ..drive.drivers import ConstantDriver
 from ..drive.drivers.expert import ExpertDriver
+from ..drive.drivers.model import ModelDriver
 from ..drive.lockstep import auto_batch, check_count
 from ..errors import CourseError
 from ..explain.maps import Explainer
@@ -56,7 +58,6 @@ CONSTANT = {"kind": "constant", "throttle": CONSTANT_THROTTLE}
 def make_driver(spec: dict, threads: int | None = None):
     """A driver from its spec: ``{"kind": "model", "checkpoint": ...}``, ``expert`` or ``constant``."""
     if spec["kind"] == "model":
-        from ..drive.drivers.model import ModelDriver
         return ModelDriver(spec["checkpoint"], steering_gain=spec.get("gain", STEERING_GAIN),
                            throttle_cap=spec.get("cap", THROTTLE_CAP), cpu_threads=threads)
     if spec["kind"] == "expert":
@@ -206,7 +207,6 @@ def _run_all(jobs: list, workers: int):
         for job in jobs:
             yield job, run_job(_portable(job))
         return
-    import multiprocessing
     broken = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_job, _portable(job)): job for job in jobs}

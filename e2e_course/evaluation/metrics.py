@@ -277,7 +277,6 @@ def score_episodes(driver, backends: list, seeds: list, duration: float, observe
 def load_scenario_config(text_or_path, option: str = "--scenario-config") -> dict:
     """``--scenario-config``: a JSON object (inline or a file) of scenario settings, each checked
     by :func:`~e2e_course.sim.scenarios.check_scenario`; errors name the option and the key."""
-    from pathlib import Path
     if text_or_path is None:
         return {}
     if isinstance(text_or_path, dict):

@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from ..errors import CourseError
+from .backbones import EfficientNetLite0Features
 
 MODEL_KINDS = ("pilotnet", "vgg19", "efficientnet_lite0")
 TRANSFER_KINDS = ("vgg19", "efficientnet_lite0")
@@ -109,7 +110,6 @@ def backbone(name: str) -> nn.Module:
     if name == "vgg19":
         return vgg19_features()
     if name == "efficientnet_lite0":
-        from .backbones import EfficientNetLite0Features
         return EfficientNetLite0Features()
     raise ModelError(f"unknown backbone {name!r}; expected one of {', '.join(TRANSFER_KINDS)}")
 

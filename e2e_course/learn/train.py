@@ -33,13 +33,13 @@ import torch.nn.functional as F
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.augment import Augmenter
 from ..data.balance import BalanceConfig, balance
-from ..data.dataset import DrivingDataset, dataset_view, open_dataset
-from ..data.dataset import read_manifest
+from ..data.dataset import DrivingDataset, dataset_view, open_dataset, read_manifest
 from ..data.loader import FrameDataset, LoaderSettings, make_loader, split_by_episode
 from ..data.preprocess import PreprocessConfig, config_for_dataset
 from ..errors import CourseError
 from ..files import atomic_write_bytes, atomic_write_json, shown
 from ..presets import get_preset
+from .backbones import MEAN_RGB, STD_RGB
 from .checkpoint import (
     CheckpointError,
     CorruptCheckpoint,
@@ -54,6 +54,7 @@ from .device import pick_device
 from .distributed import Context, all_finite, barrier, context, reduction_device, start, stop, sum_all, wrap
 from .features import Backbone, CacheSettings, cached_features, variant_labels
 from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
+from .weights import load_backbone_weights
 
 # The colour pipeline per model (notebook 03 explains the choice for the transfer models).
 DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet", "efficientnet_lite0": "rgb"}
@@ -154,7 +155,6 @@ def build_model_for(config: TrainConfig, log=print):
     model = build_model(config.model, **config.model_config)
     weights_info = None
     if is_transfer(model):
-        from .weights import load_backbone_weights
         weights_info = load_backbone_weights(model, config.weights, allow_random_init=config.allow_random_init,
                                              seed=config.seed)
         if not weights_info.pretrained and log:
@@ -168,7 +168,6 @@ def preprocess_for(kind: str, ds, colour: str | None = None):
     what the ImageNet filters were trained on for a transfer model)."""
     pre = config_for_dataset(ds, colour=colour or DEFAULT_COLOUR.get(kind, "yuv"))
     if kind == "efficientnet_lite0" and colour is None:
-        from .backbones import MEAN_RGB, STD_RGB
         pre = replace(pre, mean=MEAN_RGB, std=STD_RGB)
     return pre
 

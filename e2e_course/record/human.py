@@ -15,7 +15,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..data.dataset import MANIFEST, SHARD_DIR, DatasetError, read_manifest
+from ..drive.drivers.keyboard import STRATEGY_KEYS
 from ..drive.loop import Observer, run_episode
 from .folder import remove_lock_files
 from .recorder import DatasetRecorder
@@ -33,7 +36,6 @@ def driver_settings(driver) -> dict:
         settings["pad_api"] = getattr(reader, "api", None)
         settings["strategy_tags"] = reader.mapping.tag_legend()
     elif name == "keyboard":
-        from ..drive.drivers.keyboard import STRATEGY_KEYS
         settings["strategy_tags"] = ", ".join(f"{k} {v}" for k, v in STRATEGY_KEYS.items())
     return settings
 
@@ -126,7 +128,6 @@ def recorded_mix(ds) -> dict[str, float]:
     """Percent of the tagged frames per paper strategy (``lane_center``, ``recovery``, ``braking``),
     the ``mix`` that :func:`e2e_course.evaluation.metrics.propose_mix` takes; untagged (``human``) frames
     are left out. Raises if nothing was tagged."""
-    import numpy as np
     names = np.asarray(ds.strategies)
     counts = {k: int((names == k).sum()) for k in PAPER_STRATEGIES}
     total = sum(counts.values())

@@ -16,6 +16,7 @@ from ...controls import FULL_BRAKE, STEERING_MAX, THROTTLE_MAX, Controls
 from ...data.preprocess import PreprocessConfig, PreprocessError, preprocess
 from ...errors import CourseError
 from ...learn.checkpoint import load_model
+from ...learn.device import pick_device
 from ...presets import STEERING_GAIN, THROTTLE_CAP
 from .base import Driver, DriverOutput, DriverSettingError
 
@@ -33,7 +34,6 @@ class ModelDriver(Driver):
     def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
                  model=None, meta=None, cpu_threads: int | None = None):
         if model is None:
-            from ...learn.device import pick_device
             device = pick_device(device)
             model, meta = load_model(checkpoint, device=device)
         if not 0 < throttle_cap <= 1:
