@@ -1,4 +1,5 @@
 """The registered gym env ``e2e_course/Highway-v0``: the course's own task, checked by gymnasium."""
+import os
 import subprocess
 import sys
 import warnings
@@ -9,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import e2e_course  # noqa: F401  (registers the env)
-from e2e_course.sim.env import ENV_ID, CourseEnv, lane_coordinates, pedal_acceleration
+from e2e_course.sim.env import ENV_ID, ActionError, CourseEnv, EnvArgumentError, lane_coordinates, pedal_acceleration
 from e2e_course.sim.road import ScenarioError
 
 
@@ -20,16 +21,79 @@ def test_registered_on_import_without_importing_highway_env_or_torch():
     assert out == ["True", "False", "False"]
 
 
-def test_passes_gymnasium_env_checker_without_warnings():
+def test_passes_gymnasium_env_checker_in_every_render_mode_without_warnings(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "offscreen")       # asked for: "human" draws into a hidden window
     env = gym.make(ENV_ID, scenario={"vehicles_count": 5, "course_cycles": 1})
+    assert env.unwrapped.render_mode is None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(env.unwrapped)
+        check_env(env.unwrapped)                  # also makes the env in "human" and "rgb_array" mode
     assert [str(w.message) for w in caught] == []
+    env = gym.make(ENV_ID, scenario={"vehicles_count": 5, "course_cycles": 1}, render_mode="rgb_array")
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs) and obs.shape == env.unwrapped.view.frame_shape
     assert np.array_equal(env.render(), obs)
     assert env.action_space.shape == (2,) and env.action_space.high.tolist() == [1.0, 1.0]
+
+
+HUMAN = """
+import gymnasium as gym, numpy as np, pygame, e2e_course
+env = gym.make("e2e_course/Highway-v0", scenario={"vehicles_count": 0}, render_mode="human")
+obs, _ = env.reset(seed=0)
+for _ in range(3):
+    obs = env.step([0.0, 0.3])[0]
+shown = pygame.surfarray.array3d(pygame.display.get_surface()).swapaxes(0, 1)
+k = shown.shape[1] // obs.shape[1]
+print(pygame.display.get_driver(), k, shown.shape[1] >= 600, env.render() is None,
+      np.array_equal(shown[::k, ::k], obs), obs.std() > 5)
+env.close()
+"""
+
+
+def _run_human(**environ) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
+    return subprocess.run([sys.executable, "-c", HUMAN], capture_output=True, text=True, timeout=120,
+                          env={**env, **environ})
+
+
+def test_human_mode_draws_each_step_in_a_window():
+    out = _run_human(SDL_VIDEODRIVER="offscreen")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["offscreen", "3", "True", "True", "True", "True"]
+
+
+def test_human_mode_without_a_display_is_one_clear_error():
+    out = _run_human()
+    assert out.returncode != 0
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("e2e_course.sim.env.EnvArgumentError: render_mode='human' needs a display")
+    assert "rgb_array" in last
+
+
+def test_bad_render_mode_or_frames_refused_through_gym_make():
+    with pytest.raises(EnvArgumentError, match=r"render_mode must be None or one of \('human', 'rgb_array'\)"):
+        gym.make(ENV_ID, render_mode="rgb")
+    with pytest.raises(EnvArgumentError, match="frames must be True .* or False .*, got 'process'"):
+        gym.make(ENV_ID, frames="process")
+
+
+@pytest.mark.parametrize("frequency", [5, 15, 30])
+def test_one_frequency_drives_physics_policy_and_video(frequency):
+    env = gym.make(ENV_ID, scenario={"vehicles_count": 0, "simulation_frequency": frequency}, frames=False)
+    task = env.unwrapped
+    assert env.metadata["render_fps"] == frequency and task.metadata["render_fps"] == frequency
+    assert task.sim.config["policy_frequency"] == frequency and task.fps == frequency
+    env.reset(seed=0)
+    x0 = task.sim.vehicle.position[0]
+    env.step([0.0, 0.3])
+    assert task.sim.time == pytest.approx(1 / frequency)          # one physics step per action
+    assert task.sim.vehicle.position[0] - x0 == pytest.approx(task.sim.vehicle.speed / frequency, rel=0.1)
+    assert CourseEnv.metadata["render_fps"] == 15                     # the class default is untouched
+
+
+def test_a_policy_frequency_that_differs_is_refused_naming_it():
+    with pytest.raises(ScenarioError, match=r"policy_frequency \(30\) must equal simulation_frequency \(15\)"):
+        gym.make(ENV_ID, scenario={"policy_frequency": 30})
 
 
 def test_observation_is_the_recorded_frame_and_episode_ends_on_failure():
@@ -44,11 +108,29 @@ def test_observation_is_the_recorded_frame_and_episode_ends_on_failure():
     assert reward < -90                       # progress minus the failure penalty
 
 
-def test_truncated_at_the_duration():
-    env = CourseEnv(scenario={"vehicles_count": 0, "duration": 2, "curves": False}, frames=False)
-    env.reset(seed=0)
-    done = [env.step([0.0, 0.38])[3] for _ in range(40)]
-    assert done.index(True) == 30             # 2 s at 15 Hz
+@pytest.mark.parametrize("duration, frequency, steps", [(2, 15, 30), (2, 30, 60), (1.5, 20, 30), (1.05, 15, 16),
+                                                       (3, 5, 15)])
+def test_truncated_after_exactly_the_duration_in_steps(duration, frequency, steps):
+    env = CourseEnv(scenario={"vehicles_count": 0, "duration": duration, "curves": False,
+                              "simulation_frequency": frequency}, frames=False)
+    for seed in (0, 1):                       # and again after a reset
+        env.reset(seed=seed)
+        done = [env.step([0.0, 0.38])[3] for _ in range(steps + 5)]
+        assert done.index(True) == steps - 1 and all(done[steps - 1:])
+
+
+def test_speed_and_failure_kind_at_the_top_of_info():
+    from stable_baselines3.common.monitor import Monitor
+    env = Monitor(gym.make(ENV_ID, scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1},
+                           frames=False), info_keywords=("speed", "failure_kind"))
+    _, info = env.reset(seed=1)
+    assert info["speed"] == info["status"]["speed"] > 0 and info["failure_kind"] is None
+    for _ in range(200):
+        _, _, terminated, truncated, info = env.step([0.12, 0.34])      # drift right
+        if terminated or truncated:
+            break
+    assert info["failure_kind"] == "right edge" == info["status"]["failure_kind"]
+    assert info["episode"]["speed"] == info["speed"] and info["episode"]["failure_kind"] == "right edge"
 
 
 def test_unknown_or_bad_settings_get_the_scenario_config_error():
@@ -69,10 +151,22 @@ def test_actions_outside_the_box_are_clipped_and_nan_refused():
     env.reset(seed=0)
     _, _, _, _, info = env.step([3.0, -7.0])
     assert info["applied"] == [100.0, -60.0]          # paper units: full right, full brake
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ActionError, match="finite"):
         env.step([float("nan"), 0.0])
-    with pytest.raises(ValueError, match="shape"):
-        env.step([0.1, 0.2, 0.3])
+
+
+@pytest.mark.parametrize("action, got", [
+    (None, "got None"), ("ab", "got str 'ab'"), ({"steering": 0.1}, "got dict {'steering': 0.1}"),
+    ([0.1, 0.2, 0.3], r"got shape \(3,\)"), ([[0.1, 0.2]], r"got shape \(1, 2\)"), (0.5, r"got shape \(\)"),
+    (["a", "b"], "got list \\['a', 'b'\\]"), ([[1.0], [2.0, 3.0]], "got list"),
+    (np.array([True, False]), r"got ndarray"), (np.zeros(4, np.float32), r"got shape \(4,\)")])
+def test_actions_of_the_wrong_type_get_one_clear_error(action, got):
+    env = CourseEnv(scenario={"vehicles_count": 0}, frames=False)
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match=r"^action must be \[steering, throttle\], two numbers, " + got) as e:
+        env.step(action)
+    assert "\n" not in str(e.value)
+    assert env.steps == 0                     # nothing was stepped
 
 
 def test_paper_units_give_the_same_car():

@@ -4,13 +4,23 @@ Observation: the camera frame the course records, uint8 RGB of the view's shape.
 Action: ``[steering, throttle]``, normalised to [-1, 1] by default (``steering / 100``,
 ``throttle / 60``: what the course's networks predict), or in the paper's units with
 ``action_units="paper"`` (steering -100..100, right positive; throttle -60..60, negative
-brakes). Finite values outside the box are clipped (a stick pushed past its end); NaN is
-refused with a ``ValueError``.
+brakes). Finite values outside the box are clipped (a stick pushed past its end); anything but
+two finite numbers (NaN, None, a string, a dict, another shape) is refused with an
+:class:`ActionError`.
 Reward: metres driven this step, minus 100 when the car fails.
 ``terminated``: the car failed, i.e. hit a vehicle or went completely out of its lane
 (``|lateral offset| > (lane width + car width) / 2`` from the assigned lane's centre, or off
-the road); ``truncated``: the scenario's ``duration`` or the end of the road.
-``info["status"]``: the driving status (speed, lateral offset, heading error, lane, ...).
+the road); ``truncated``: after the scenario's ``duration`` (exactly ``duration *
+simulation_frequency`` steps, rounded up) or at the end of the road.
+``info``: ``speed`` (m/s) and ``failure_kind`` (None, a collision or a lane edge) at the top, for
+wrappers such as stable-baselines3's ``Monitor(info_keywords=("speed",))``; ``info["status"]``:
+the whole driving status (speed, lateral offset, heading error, lane, ...).
+
+One frequency drives physics and policy: ``simulation_frequency`` (5-60 Hz, default 15) is both,
+one action and one frame per physics step, and ``metadata["render_fps"]`` follows it (videos
+play in real time). ``render_mode``: None (the default; frames come as observations),
+``"rgb_array"`` (``render()`` returns the frame) or ``"human"`` (a pygame window, which needs a
+display).
 
 Throttle is a pedal, not an acceleration: ``a = 4 m/s^2 * t/60`` (t >= 0) or ``8 m/s^2 * t/60``
 (t < 0, braking) minus aerodynamic drag ``0.0025 v^2``, so a steady throttle settles to a
@@ -31,6 +41,7 @@ from gymnasium import spaces
 from highway_env.road.lane import CircularLane, SineLane, StraightLane
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
+from ..errors import CourseError
 from ..presets import DEFAULT_VIEW
 from .road import CourseHighwayEnv, check_scenario
 from .views import ViewError, make_view
@@ -38,6 +49,7 @@ from .views import ViewError, make_view
 ENV_ID = "e2e_course/Highway-v0"
 ROADS = ("course", "highway-v0")
 ACTION_UNITS = ("normalized", "paper")
+RENDER_MODES = ("human", "rgb_array")
 ENGINE_ACC, BRAKE_ACC, DRAG = 4.0, 8.0, 0.0025
 STEERING_RANGE = 0.05                # rad of wheel angle at full stick
 FAILURE_REWARD = -100.0
@@ -46,6 +58,16 @@ SIM_CONFIG = {"action": {"type": "ContinuousAction", "steering_range": [-STEERIN
               "simulation_frequency": 15, "policy_frequency": 15}
 VIEW_SETTINGS = ("lighting", "shadows")             # read by the view, not the simulator
 LOOP_SETTINGS = ("control_hz", "latency_steps")     # read here, not by the simulator
+WINDOW_MIN_WIDTH = 600                              # px: render_mode="human" scales small frames up to it
+
+
+class EnvArgumentError(CourseError, ValueError):
+    """An env argument that cannot work: an unknown road, action units or render mode, or a
+    ``"human"`` window without a display."""
+
+
+class ActionError(CourseError, ValueError):
+    """An action that is not two finite numbers ``[steering, throttle]``."""
 
 
 def lane_coordinates(lane, position) -> tuple[float, float]:
@@ -91,10 +113,12 @@ def _headless_sdl() -> None:
 
 
 def make_sim(road: str, scenario: dict):
-    """The highway-env simulator for ``road`` with the scenario's simulator settings."""
+    """The highway-env simulator for ``road`` with the scenario's simulator settings;
+    ``simulation_frequency`` sets the policy frequency too (one action per physics step)."""
     if road not in ROADS:
-        raise ValueError(f"road must be one of {ROADS}, got {road!r}")
+        raise EnvArgumentError(f"road must be one of {ROADS}, got {road!r}")
     config = {**SIM_CONFIG, **{k: v for k, v in scenario.items() if k not in VIEW_SETTINGS + LOOP_SETTINGS}}
+    config["policy_frequency"] = config["simulation_frequency"]
     if road == "course":
         sim = CourseHighwayEnv(config=config, render_mode="rgb_array")
     else:
@@ -114,29 +138,84 @@ def skip_observation(sim) -> None:
     sim.observation_type.observe = lambda: blank
 
 
+def check_arguments(render_mode, frames, action_units) -> None:
+    """Refuse an env argument that cannot work, before the simulator is built."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise EnvArgumentError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+    if not isinstance(frames, bool):
+        raise EnvArgumentError(f"frames must be True (camera frames) or False (black frames), got {frames!r}")
+    if action_units not in ACTION_UNITS:
+        raise EnvArgumentError(f"action_units must be one of {ACTION_UNITS}, got {action_units!r}")
+
+
+def _describe(action, array: np.ndarray) -> str:
+    if array.dtype.kind in "fiu":
+        return f"shape {array.shape}"
+    return "None" if action is None else f"{type(action).__name__} {action!r:.60}"
+
+
+class Window:
+    """The ``render_mode="human"`` window: a pygame display showing each frame, scaled up to at
+    least :data:`WINDOW_MIN_WIDTH` px wide, at the env's real-time pace. SDL's windowless drivers
+    (offscreen, dummy) count as no display unless ``SDL_VIDEODRIVER`` asks for one."""
+
+    def __init__(self):
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+        self.pygame, self.screen, self.clock = pygame, None, pygame.time.Clock()
+        try:
+            pygame.display.init()
+            driver = pygame.display.get_driver()
+        except pygame.error as e:
+            raise EnvArgumentError(f"render_mode='human' needs a display ({e}); use render_mode='rgb_array'") from None
+        if driver in ("offscreen", "dummy") and os.environ.get("SDL_VIDEODRIVER") != driver:
+            pygame.display.quit()
+            raise EnvArgumentError("render_mode='human' needs a display, and none was found (no DISPLAY or "
+                                   "WAYLAND_DISPLAY); use render_mode='rgb_array'")
+
+    def show(self, frame: np.ndarray, fps: int) -> None:
+        scale = max(1, -(-WINDOW_MIN_WIDTH // frame.shape[1]))
+        big = np.repeat(np.repeat(frame, scale, axis=0), scale, axis=1)
+        if self.screen is None:
+            self.screen = self.pygame.display.set_mode((big.shape[1], big.shape[0]))
+            self.pygame.display.set_caption(ENV_ID)
+        self.pygame.surfarray.blit_array(self.screen, big.swapaxes(0, 1))
+        self.pygame.display.flip()
+        self.pygame.event.pump()
+        self.clock.tick(fps)
+
+    def close(self) -> None:
+        if self.screen is not None:
+            self.pygame.display.quit()
+            self.screen = None
+
+
 class CourseEnv(gym.Env):
     """The course's task (see the module docstring). ``scenario``: settings checked by
     :func:`~e2e_course.sim.road.check_scenario`; ``view``: see :mod:`e2e_course.sim.views`;
-    ``frames=False`` returns black frames (for tests that only need the status);
-    ``frames="process"`` draws dashcam frames in a second process and returns them pending
-    (:mod:`e2e_course.sim.render_process`; ``collect(render_process=True)``)."""
+    ``frames=False`` returns black frames (for tests that only need the status)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": SIM_CONFIG["simulation_frequency"]}
 
     def __init__(self, scenario: dict | None = None, view: str = DEFAULT_VIEW, road: str = "course",
-                 render_mode: str | None = "rgb_array", frames: bool = True, action_units: str = "normalized",
+                 render_mode: str | None = None, frames: bool = True, action_units: str = "normalized",
                  side_cameras: tuple = ()):
-        if action_units not in ACTION_UNITS:
-            raise ValueError(f"action_units must be one of {ACTION_UNITS}, got {action_units!r}")
+        check_arguments(render_mode, frames, action_units)
         _headless_sdl()
+        self.window = Window() if render_mode == "human" else None
         self.scenario = check_scenario(scenario)
         self.sim = make_sim(road, self.scenario)
         self.view_name, self.road, self.frames, self.render_mode = view, road, frames, render_mode
-        self.view = make_view(view, self.sim, self.scenario, in_process=frames == "process")
+        self.view = make_view(view, self.sim, self.scenario)
         self.side_cameras = tuple(float(d) for d in side_cameras)
         if self.side_cameras and view != "dashcam":
             raise ViewError(f"side cameras need the dashcam view, not {view!r}")
-        self.fps = float(self.sim.config["policy_frequency"])
+        frequency = int(self.sim.config["simulation_frequency"])
+        self.fps = float(frequency)
+        self.metadata = {**type(self).metadata, "render_fps": frequency}
+        # whole steps, not simulated seconds: the simulator's clock adds 1/15 s in floating point
+        self.max_steps = math.ceil(round(self.sim.config["duration"] * frequency, 6))
+        self.sim.config["duration"] = math.inf          # the simulator then truncates only at the road's end
         hz = self.scenario.get("control_hz")
         self.control_period = max(1, int(round(self.fps / hz))) if hz else 1
         self.latency = int(self.scenario.get("latency_steps", 0))
@@ -162,7 +241,10 @@ class CourseEnv(gym.Env):
         self.lane_id = self.sim.vehicle.lane_index[2]
         self.distance, self.steps = 0.0, 0
         self.applied, self._commands = np.zeros(2, np.float32), []
-        return self._frame(), self._info()
+        frame = self.frame()
+        if self.window:
+            self.window.show(frame, self.metadata["render_fps"])
+        return frame, self._info()
 
     def step(self, action):
         command = self._checked(action)
@@ -176,23 +258,37 @@ class CourseEnv(gym.Env):
         info = self._info(applied=applied.tolist())
         failed = info["status"]["collided"] or info["status"]["out_of_lane"]
         reward = moved + (FAILURE_REWARD if failed else 0.0)
-        return self._frame(), reward, failed, self._truncated(), info
+        frame = self.frame()
+        if self.window:
+            self.window.show(frame, self.metadata["render_fps"])
+        return frame, reward, failed, self._truncated(), info
 
     def render(self):
-        return self._frame()
+        """``"rgb_array"``: the frame of this instant; ``"human"``: the window already shows it
+        (drawn at every step), None; None: gymnasium warns and returns None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None: pass render_mode='rgb_array' to gym.make")
+            return None
+        return self.frame() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
+        if self.window:
+            self.window.close()
         if hasattr(self.view, "close"):
             self.view.close()
         self.sim.close()
 
     # -- actions ------------------------------------------------------------------------------
     def _checked(self, action) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float32).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"action must be [steering, throttle], got shape {np.shape(action)}")
+        try:
+            a = np.asarray(action)
+        except ValueError:                                   # ragged nesting
+            a = np.asarray(action, dtype=object)
+        if a.shape != (2,) or a.dtype.kind not in "fiu":
+            raise ActionError(f"action must be [steering, throttle], two numbers, got {_describe(action, a)}")
+        a = a.astype(np.float32, copy=False)
         if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite [steering, throttle], got {a.tolist()}")
+            raise ActionError(f"action must be finite [steering, throttle], got {a.tolist()}")
         a = np.minimum(np.maximum(a, self.action_space.low), self.action_space.high)   # np.clip, a third the cost
         return a * self._to_paper
 
@@ -215,7 +311,8 @@ class CourseEnv(gym.Env):
 
     # -- state --------------------------------------------------------------------------------
     def _info(self, **extra) -> dict:
-        info = {"status": self.status(), **extra}
+        status = self.status()
+        info = {"speed": status["speed"], "failure_kind": status["failure_kind"], "status": status, **extra}
         if self.side_cameras and self.frames:       # the same instant, cameras moved sideways
             info["side_frames"] = {d: self.view.render(shift_m=d) for d in self.side_cameras}
         return info
@@ -227,15 +324,16 @@ class CourseEnv(gym.Env):
             self._topdown = self.view if self.view_name == "heading" else TopDownView(self.sim, "heading")
         return self._topdown.render()
 
-    def _frame(self) -> np.ndarray:
+    def frame(self) -> np.ndarray:
+        """The observation of this instant (whatever the render mode)."""
         if not self.frames:
             return np.zeros(self.view.frame_shape, np.uint8)
         return self.view.render()
 
     def _truncated(self) -> bool:
-        if isinstance(self.sim, CourseHighwayEnv):
-            return bool(self.sim._is_truncated())
-        return bool(self.sim.time >= self.sim.config["duration"])
+        if self.steps >= self.max_steps:
+            return True
+        return isinstance(self.sim, CourseHighwayEnv) and bool(self.sim._is_truncated())
 
     def reference_lane(self):
         """(index, lane, longitudinal) of the assigned lane at the ego's position."""
@@ -334,7 +432,7 @@ class CourseEnv(gym.Env):
         self.sim.road.vehicles = [o for o in self.sim.road.vehicles
                                   if o is v or np.linalg.norm(o.position - v.position) > 25]
         v.on_state_update()
-        return self._frame()
+        return self.frame()
 
     def spawn_vehicle_ahead(self, distance: float, speed: float) -> bool:
         """A slower car ``distance`` m ahead in the ego's lane (the expert's braking strategy)."""

@@ -20,9 +20,7 @@ from .base import DrivingStatus, Observation
 class HighwayBackend:
     """The embedded default world. ``scenario``: settings of
     :data:`~e2e_course.sim.road.SETTINGS` (lanes, traffic, curves, duration, lag, lighting);
-    ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames;
-    ``render="process"`` for dashcam frames drawn in a second process, returned pending
-    (:mod:`e2e_course.sim.render_process`)."""
+    ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames."""
 
     name = "highway"
 
@@ -80,7 +78,7 @@ class HighwayBackend:
         return DrivingStatus(**self.task.status())
 
     def render(self) -> np.ndarray:
-        return self.task.render()
+        return self.task.frame()
 
     def topdown(self) -> np.ndarray:
         """The top-down map of this instant, rotated with the car (for video insets)."""
