@@ -42,9 +42,16 @@ def command_for(argv) -> str | None:
     return names.get(first)
 
 
+class CommandLineParser(argparse.ArgumentParser):
+    """argparse with the course's one-line errors (the option, what it accepts, where to read more)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; only ``command``'s module is imported to add its arguments."""
-    parser = argparse.ArgumentParser(prog="e2e-course", description=DESCRIPTION, epilog=EPILOG)
+    parser = CommandLineParser(prog="e2e-course", description=DESCRIPTION, epilog=EPILOG)
     parser.add_argument("--version", action="version", version=f"e2e_course {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for name, (module, help_, aliases) in COMMANDS.items():

@@ -5,7 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from e2e_course.cli import main
+from e2e_course.cli import COMMANDS, build_parser, main
+from e2e_course.commands.common import PIXELS, NumberRange, RegionAction, frame_size
 from e2e_course.data.dataset import open_dataset
 
 
@@ -24,15 +25,17 @@ def test_collect_then_resume_then_info(tmp_path, capsys):
 
 def test_user_errors_exit_2_and_write_nothing(tmp_path, capsys, monkeypatch):
     out = tmp_path / "new"
-    cases = [(["--mix", "50,50,50"], "sum"), (["--frames", "0"], "--frames must be a positive"),
+    cases = [(["--mix", "50,50,50"], "sum"),
              (["--scenario-config", '{"lanes_count": 9}'], "--scenario-config: lanes_count must be")]
     for extra, msg in cases:
         assert main(["collect", "--frames", "5", "--out", str(out), "--no-progress", *extra]) == 2
         assert msg in capsys.readouterr().err
         assert not out.exists()
-    with pytest.raises(SystemExit) as exit_:          # argparse's own check of --preset's choices
-        main(["collect", "--out", str(out), "--preset", "huge"])
-    assert exit_.value.code == 2 and "invalid choice: 'huge'" in capsys.readouterr().err
+    for extra, msg in [(["--preset", "huge"], "invalid choice: 'huge'"),       # argparse's own checks
+                       (["--frames", "0"], "argument --frames: must be a whole number in [1, ")]:
+        with pytest.raises(SystemExit) as exit_:
+            main(["collect", "--out", str(out), *extra])
+        assert exit_.value.code == 2 and msg in capsys.readouterr().err and not out.exists()
     monkeypatch.setenv("E2E_COURSE_PRESET", "huge")
     assert main(["collect", "--out", str(out), "--no-progress"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err and not out.exists()
@@ -63,3 +66,69 @@ def test_sample_dataset_is_valid_and_small():
     assert np.isfinite(ds.controls).all()
     size = sum(p.stat().st_size for p in ds.root.rglob("*") if p.is_file())
     assert size <= 10 * 1024 * 1024
+
+
+def _options(command: str):
+    """(option string, action) of every option of ``command``'s parser, as the CLI builds it."""
+    sub = build_parser(command)._subparsers._group_actions[0].choices[command]
+    return [(a.option_strings[-1], a) for a in sub._actions if a.option_strings]
+
+
+def _outside(allowed: NumberRange) -> tuple[str, str]:
+    """A value just below and one just above the range, as typed."""
+    step = 1 if allowed.whole else 0.5
+    return str(allowed.lo if allowed.lo_open else allowed.lo - step), str(allowed.hi + step)
+
+
+def _one_line_error(capsys, argv) -> str:
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1, err
+    return err.strip()
+
+
+def _range_cases(option: str, action):
+    """(typed values, the range one of them breaks) for a NumberRange option, each slot of
+    ``--region LEFT TOP WIDTH HEIGHT`` on its own."""
+    ranges = RegionAction.ranges if isinstance(action, RegionAction) else (action.type,)
+    for slot, allowed in enumerate(ranges):
+        for bad in _outside(allowed):
+            values = [str(r.hi) for r in ranges]
+            values[slot] = bad
+            yield values, allowed
+        assert allowed(str(allowed.hi)) == allowed.hi and allowed(str(allowed.lo + allowed.lo_open)) > allowed.lo - 1
+
+
+WITHOUT_NUMBERS = {"dataset-info", "compare", "fetch-weights"}
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_every_numeric_option_is_range_checked_while_parsing(command, capsys):
+    walked = []
+    for option, action in _options(command):
+        assert action.type not in (int, float), f"{command} {option}: type={action.type.__name__} has no range"
+        if isinstance(action.type, NumberRange) or isinstance(action, RegionAction):
+            for values, allowed in _range_cases(option, action):
+                line = _one_line_error(capsys, [command, option, *values])
+                assert line.startswith(f"e2e-course {command}: error: argument {option}: ")
+                assert allowed.describe() in line, line
+                walked.append(option)
+        elif action.type is frame_size:
+            for value in (f"{PIXELS.lo - 1}x10", f"10x{PIXELS.hi + 1}", "320by180"):
+                line = _one_line_error(capsys, [command, option, value])
+                assert line.startswith(f"e2e-course {command}: error: argument {option}: wants WIDTH")
+                assert repr(value) in line
+                walked.append(option)
+    assert bool(walked) == (command not in WITHOUT_NUMBERS), walked
+
+
+def test_an_out_of_range_option_stops_before_any_work(tmp_path, capsys):
+    out = tmp_path / "ds"
+    line = _one_line_error(capsys, ["collect", "--out", str(out), "--frames", "5", "--workers", "0"])
+    assert line == ("e2e-course collect: error: argument --workers: must be a whole number in [1, 64], got '0' "
+                    "(see e2e-course collect --help)")
+    assert not out.exists()
+    line = _one_line_error(capsys, ["train", "--data", str(tmp_path), "--model", "pilotnet", "--out", str(out),
+                                    "--lr", "nan"])
+    assert "argument --lr: must be a number in (0, 1], got 'nan'" in line and not out.exists()

@@ -10,7 +10,6 @@ from e2e_course.commands.drive import capture_size_note, gta_backend, gta_captur
 from e2e_course.data.dataset import open_dataset
 from e2e_course.drive.drivers.gamepad import GamepadDriver
 from e2e_course.drive.drivers.model import ModelDriver, ModelMismatchError
-from e2e_course.errors import CourseError
 from e2e_course.gta.capture import CaptureError, place_region
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
 from e2e_course.gta.gamepad import GamepadReader, PadMapping
@@ -37,7 +36,7 @@ def test_drive_takes_the_capture_from_the_checkpoint_by_default():
     assert gta_capture_options(meta, cli()) == {"window": "Grand Theft Auto V", "region": (0, 240, 701, 141),
                                                 "resize": (320, 64), "fps": 8.0}
     # --region alone is a screen region (not inside the recorded window); --resize and --fps override
-    assert gta_capture_options(meta, cli(region=[10, 20, 640, 128], resize="160x32", fps=5.0)) == {
+    assert gta_capture_options(meta, cli(region=(10, 20, 640, 128), resize=(160, 32), fps=5.0)) == {
         "window": None, "region": (10, 20, 640, 128), "resize": (160, 32), "fps": 5.0}
     assert gta_capture_options(meta, cli(window="GTA5")) == {"window": "GTA5", "region": None,
                                                               "resize": (320, 64), "fps": 8.0}
@@ -46,8 +45,6 @@ def test_drive_takes_the_capture_from_the_checkpoint_by_default():
 def test_an_older_checkpoint_without_capture_still_gets_its_frame_size():
     assert gta_capture_options({"frame_shape": [180, 320, 3]}, cli()) == {
         "window": "Grand Theft Auto V", "region": None, "resize": (320, 180), "fps": 10.0}
-    with pytest.raises(CourseError, match="--resize wants WIDTHxHEIGHT"):
-        gta_capture_options({}, cli(resize="320"))
     with pytest.raises(CaptureError, match=r"resize \(--resize\).*positive"):
         check_resize((0, 10))
 
@@ -107,7 +104,7 @@ def test_drive_picks_up_the_recorded_size_and_drives(gta_run):
         summary = run_episode(game, driver, max_steps=5)
     assert summary.steps == 5 and len(pad.sent) >= 5
     # a size other than the learned one is refused before the car moves
-    other = gta_backend(cli(resize="100x50"), driver.meta, capture=SyntheticCapture(90, 160), vpad="memory",
+    other = gta_backend(cli(resize=(100, 50)), driver.meta, capture=SyntheticCapture(90, 160), vpad="memory",
                         human=idle_pad(), wait_for_start=False, supervisor_key=None, sleep=lambda s: None,
                         hold_on_close=0.0)
     with other, pytest.raises(ModelMismatchError, match=r"trained on frames \(45, 80, 3\).*\(50, 100, 3\)"):

@@ -121,8 +121,10 @@ def test_record_human_command_defaults_to_the_keyboard_on_highway(tmp_path, monk
 def test_record_human_command_errors_are_one_line(tmp_path, capsys):
     assert main(["record-human", "--backend", "gta", "--driver", "keyboard", "--out", str(tmp_path / "g")]) == 2
     assert "--driver keyboard reads keys from its own window" in capsys.readouterr().err
-    assert main(["record-human", "--backend", "gta", "--resize", "320by180", "--out", str(tmp_path / "g")]) == 2
-    assert "--resize wants WIDTHxHEIGHT" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:          # checked while parsing: before a window or pad opens
+        main(["record-human", "--backend", "gta", "--resize", "320by180", "--out", str(tmp_path / "g")])
+    assert exit_.value.code == 2
+    assert "argument --resize: wants WIDTHxHEIGHT, e.g. 320x180, got '320by180'" in capsys.readouterr().err
     assert not (tmp_path / "g").exists()
 
 

@@ -1,22 +1,22 @@
 """``e2e-course collect``: record an expert dataset (notebook 01)."""
 from __future__ import annotations
 
-from .common import add_preset, add_progress, add_scenario, add_view
+from .common import FRAMES, PROCESSES, SEED, SIDE_OFFSET_M, add_preset, add_progress, add_scenario, add_view
 
 
 def add_arguments(p) -> None:
     p.add_argument("--out", required=True, help="dataset folder (resumed if it exists)")
-    p.add_argument("--frames", type=int, default=None, help="total frames wanted in --out (default: the preset's)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+    p.add_argument("--frames", type=FRAMES, default=None, help="total frames wanted in --out (default: the preset's)")
+    p.add_argument("--seed", type=SEED, default=0, help="first episode seed (default 0)")
     p.add_argument("--mix", default=None, metavar="LC,REC,BRK",
                    help="lane_center,recovery,braking percentages summing to 100 (default: the paper's 45,20,35)")
     p.add_argument("--labels", default="corrective", choices=["corrective", "executed"],
                    help="steering label during intended drifts (default corrective)")
-    p.add_argument("--workers", type=int, default=1,
+    p.add_argument("--workers", type=PROCESSES, default=1,
                    help="simulator processes recording in parallel into one dataset (default 1)")
     p.add_argument("--frame-encoding", choices=["raw", "png"], default=None,
                    help="raw arrays (default, memory-mapped) or one PNG per frame (lossless, several times smaller)")
-    p.add_argument("--side-cameras", type=float, default=None, metavar="OFFSET_M",
+    p.add_argument("--side-cameras", type=SIDE_OFFSET_M, default=None, metavar="OFFSET_M",
                    help="also record from cameras OFFSET_M metres left and right (dashcam view), labelled "
                         "to steer back to the centre in 2 s, tagged side_camera (default: the preset's "
                         "side_cameras_m, none in every preset; 0 turns them off)")

@@ -1,6 +1,14 @@
-"""Arguments several commands share, with their defaults from :mod:`e2e_course.presets`."""
+"""Arguments several commands share, with their defaults from :mod:`e2e_course.presets`, and the
+range of every numeric option: argparse ``type=`` checks that refuse a value out of range while the
+command line is parsed, before any work starts (``e2e-course CMD: error: argument --frames: must be
+a whole number in [1, 10000000], got '0'``)."""
 from __future__ import annotations
 
+import argparse
+import math
+from dataclasses import dataclass
+
+from ..controls import THROTTLE_MAX
 from ..presets import (
     CONSTANT_THROTTLE,
     DEFAULT_VIEW,
@@ -11,6 +19,97 @@ from ..presets import (
 )
 
 VIEW_CHOICES = ("dashcam", "heading", "world")
+
+
+@dataclass(frozen=True)
+class NumberRange:
+    """An argparse ``type=``: text -> int (``whole``) or float in ``[lo, hi]``; ``lo_open``: lo itself
+    is out (a value that must be above it)."""
+
+    lo: float
+    hi: float
+    whole: bool = True
+    lo_open: bool = False
+
+    def describe(self) -> str:
+        kind = "a whole number" if self.whole else "a number"
+        return f"{kind} in {'(' if self.lo_open else '['}{_plain(self.lo)}, {_plain(self.hi)}]"
+
+    def __call__(self, text: str):
+        try:
+            value = int(text) if self.whole else float(text)
+        except ValueError:
+            value = None
+        above_lo = value is not None and (value > self.lo if self.lo_open else value >= self.lo)
+        if not (above_lo and value <= self.hi and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"must be {self.describe()}, got {text!r}")
+        return value
+
+
+def _plain(x: float) -> str:
+    """36000 and 4294967295 as written, not 4.29497e+09."""
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+# Ranges of the options (one home). Seeds: numpy's limit. Durations: the scenario's ``duration``.
+SEED = NumberRange(0, 2 ** 32 - 1)
+FRAMES = NumberRange(1, 10_000_000)
+EPISODES = NumberRange(1, 10_000)
+SECONDS = NumberRange(1.0, 36_000.0, whole=False)
+PROCESSES = NumberRange(1, 64)
+LOADER_WORKERS = NumberRange(0, 64)
+EPOCHS = NumberRange(1, 10_000)
+BATCH_SIZE = NumberRange(1, 65_536)
+LEARNING_RATE = NumberRange(0.0, 1.0, whole=False, lo_open=True)
+ROUNDS = NumberRange(0, 100)
+GAIN = NumberRange(0.0, 10.0, whole=False, lo_open=True)
+FRACTION = NumberRange(0.0, 1.0, whole=False, lo_open=True)
+THROTTLE = NumberRange(-THROTTLE_MAX, THROTTLE_MAX, whole=False)
+SIDE_OFFSET_M = NumberRange(0.0, 3.0, whole=False)           # half the widest lane (6 m)
+FPS = NumberRange(0.0, 120.0, whole=False, lo_open=True)
+MINUTES = NumberRange(0.0, 599.0, whole=False, lo_open=True)  # +5 s run-in stays within the scenario's duration
+PIXELS = NumberRange(1, 16_384)
+SCREEN_OFFSET = NumberRange(0, 16_384)
+EXPLAIN_FRAMES = NumberRange(1, 1_000)
+LIVE_SECONDS = NumberRange(0.0, 3_600.0, whole=False)        # 0: until quit
+JOYSTICK_INDEX = NumberRange(0, 63)
+DEADZONE = NumberRange(0.0, 0.95, whole=False)               # past 0.95 the stick has no travel left
+
+
+def frame_size(text: str) -> tuple[int, int]:
+    """An argparse ``type=``: ``"320x180"`` -> (320, 180), each side in :data:`PIXELS`."""
+    try:
+        width, height = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"wants WIDTHxHEIGHT, e.g. 320x180, got {text!r}") from None
+    if not (PIXELS.lo <= width <= PIXELS.hi and PIXELS.lo <= height <= PIXELS.hi):
+        raise argparse.ArgumentTypeError(f"wants WIDTH and HEIGHT each in [{PIXELS.lo}, {PIXELS.hi}], got {text!r}")
+    return width, height
+
+
+class RegionAction(argparse.Action):
+    """``--region LEFT TOP WIDTH HEIGHT``: offsets in :data:`SCREEN_OFFSET`, sizes in :data:`PIXELS`."""
+
+    ranges = (SCREEN_OFFSET, SCREEN_OFFSET, PIXELS, PIXELS)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        for name, value, allowed in zip(self.metavar, values, self.ranges):
+            if not allowed.lo <= value <= allowed.hi:
+                raise argparse.ArgumentError(self, f"{name} must be {allowed.describe()}, got {value}")
+        setattr(namespace, self.dest, tuple(values))
+
+
+def whole_number(text: str) -> int:
+    """An argparse ``type=`` for the slots of an option whose action checks their ranges."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be whole numbers, got {text!r}") from None
+
+
+def add_region(p, help_: str) -> None:
+    p.add_argument("--region", type=whole_number, nargs=4, action=RegionAction,
+                   metavar=("LEFT", "TOP", "WIDTH", "HEIGHT"), help=help_)
 
 
 def add_preset(p) -> None:
@@ -25,8 +124,8 @@ def add_view(p) -> None:
 
 def add_inference(p) -> None:
     """The paper's inference rule: steering gain and throttle cap."""
-    p.add_argument("--gain", type=float, default=STEERING_GAIN, help=f"steering gain (paper {STEERING_GAIN})")
-    p.add_argument("--throttle-cap", type=float, default=THROTTLE_CAP,
+    p.add_argument("--gain", type=GAIN, default=STEERING_GAIN, help=f"steering gain (paper {STEERING_GAIN})")
+    p.add_argument("--throttle-cap", type=FRACTION, default=THROTTLE_CAP,
                    help=f"throttle cap as a fraction of full (paper {THROTTLE_CAP}: at most "
                         f"{THROTTLE_CAP * 60:g} of 60)")
 
@@ -38,7 +137,7 @@ def add_scenario(p) -> None:
 
 
 def add_constant_throttle(p) -> None:
-    p.add_argument("--constant-throttle", type=float, default=CONSTANT_THROTTLE,
+    p.add_argument("--constant-throttle", type=THROTTLE, default=CONSTANT_THROTTLE,
                    help=f"throttle of the constant baseline (default {CONSTANT_THROTTLE:g}: about 25 m/s)")
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..presets import TAKEOVER_SEED_BASE
-from .common import add_inference, add_preset, add_scenario, add_view
+from .common import FPS, SECONDS, SEED, add_inference, add_preset, add_region, add_scenario, add_view, frame_size
 
 SUPERVISORS = ("expert", "keyboard", "pad")
 # Takeover recordings are training data: their seeds stay clear of collection (0, 1, ...) and
@@ -14,8 +14,8 @@ def add_arguments(p) -> None:
     p.add_argument("--checkpoint", required=True, metavar="CKPT")
     p.add_argument("--backend", default="highway", choices=["highway", "gta"])
     add_preset(p)
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the preset's)")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--duration", type=SECONDS, default=None, help="simulated seconds (default: the preset's)")
+    p.add_argument("--seed", type=SEED, default=None,
                    help="episode seed (default: the first held-out seed; with --record-takeovers "
                         f"{TAKEOVER_SEED_BASE} + the episode number)")
     p.add_argument("--video", metavar="OUT", help="out.gif or out.mp4")
@@ -117,11 +117,11 @@ def saliency_overlay(args, driver):
 def add_gta_arguments(p) -> None:
     p.add_argument("--window", default=None,
                    help="window title to capture (gta; default: the training recording's, else 'Grand Theft Auto V')")
-    p.add_argument("--region", type=int, nargs=4, metavar=("LEFT", "TOP", "WIDTH", "HEIGHT"),
-                   help="screen region to capture (gta; with --window: inside the window); default: the "
-                        "training recording's")
-    p.add_argument("--resize", metavar="WxH", help="resize grabs to this (gta; default: the training frames' size)")
-    p.add_argument("--fps", type=float, default=None,
+    add_region(p, "screen region to capture (gta; with --window: inside the window); default: the "
+                  "training recording's")
+    p.add_argument("--resize", type=frame_size, metavar="WxH",
+                   help="resize grabs to this (gta; default: the training frames' size)")
+    p.add_argument("--fps", type=FPS, default=None,
                    help="control rate in the game (gta; default: the recording's, else 10)")
 
 
@@ -129,14 +129,14 @@ def gta_capture_options(meta: dict, args) -> dict:
     """``window``, ``region``, ``resize``, ``fps`` for the game: what the command line gives, else
     what the training recording stored (the checkpoint's ``capture``), so the model sees frames
     grabbed and resized as it learned; without a recorded size, the trained frame size."""
-    from .record_human import capture_target, parse_size
+    from .record_human import capture_target
     rec = meta.get("capture") or {}
     if args.window is not None or args.region is not None:
         target = capture_target(args.window, args.region)
     else:
         target = capture_target(rec.get("window"), rec.get("region"))
     shape = meta.get("frame_shape")
-    resize = (parse_size(args.resize) or (tuple(rec["resize"]) if rec.get("resize") else None)
+    resize = (args.resize or (tuple(rec["resize"]) if rec.get("resize") else None)
               or ((int(shape[1]), int(shape[0])) if shape else None))
     fps = args.fps or rec.get("fps") or 10.0
     return {**target, "resize": resize, "fps": float(fps)}

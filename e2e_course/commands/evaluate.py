@@ -3,7 +3,18 @@ scenario or on the benchmark's levels (notebook 04)."""
 from __future__ import annotations
 
 from ..presets import EVAL_SEED_BASE
-from .common import add_constant_throttle, add_inference, add_preset, add_progress, add_scenario, add_view
+from .common import (
+    EPISODES,
+    PROCESSES,
+    SECONDS,
+    SEED,
+    add_constant_throttle,
+    add_inference,
+    add_preset,
+    add_progress,
+    add_scenario,
+    add_view,
+)
 
 
 def add_arguments(p) -> None:
@@ -14,15 +25,15 @@ def add_arguments(p) -> None:
                    help="the benchmark: a suite (standard) or levels (cruise,traffic,curves,lighting,lag,unseen); "
                         "each level has its own held-out seeds")
     add_preset(p)
-    p.add_argument("--episodes", type=int, default=None, help="held-out episodes (default: the preset's)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds per episode (default: the preset's)")
-    p.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
+    p.add_argument("--episodes", type=EPISODES, default=None, help="held-out episodes (default: the preset's)")
+    p.add_argument("--duration", type=SECONDS, default=None, help="simulated seconds per episode (default: the preset's)")
+    p.add_argument("--seed", type=SEED, default=EVAL_SEED_BASE,
                    help=f"first episode seed without --suite (default {EVAL_SEED_BASE}: never used for collection)")
     add_scenario(p)
     add_view(p)
     add_inference(p)
     add_constant_throttle(p)
-    p.add_argument("--workers", type=int, default=1, help="with --suite: worker processes (default 1)")
+    p.add_argument("--workers", type=PROCESSES, default=1, help="with --suite: worker processes (default 1)")
     p.add_argument("--device", default=None, help="for the model: auto (default), cpu, cuda")
     p.add_argument("--json", required=True, metavar="OUT", help="where to write the metrics")
     add_progress(p)

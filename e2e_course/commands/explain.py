@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .common import add_preset
+from .common import EXPLAIN_FRAMES, SEED, add_preset
 
 DEFAULT_FRAMES = 8
 
@@ -18,13 +18,13 @@ def add_arguments(p) -> None:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--data", metavar="DIR", help="explain frames of this dataset (the checkpoint's view and "
                                                       "frame size; no class maps)")
-    source.add_argument("--seed", type=int, help="let the scripted expert drive from this seed (45/20/35 mix) and "
+    source.add_argument("--seed", type=SEED, help="let the scripted expert drive from this seed (45/20/35 mix) and "
                                                  "explain its frames; on the dashcam each comes with its class map")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the PNGs and explain.json")
     p.add_argument("--method", default="vbp",
                    help="vbp (VisualBackProp: a forward pass, no gradient), gradcam (Grad-CAM) or occlusion "
                         "(model-agnostic, ~190 forward passes a frame); default vbp")
-    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES,
+    p.add_argument("--frames", type=EXPLAIN_FRAMES, default=DEFAULT_FRAMES,
                    help=f"frames to explain, spread over the expert's strategies (default {DEFAULT_FRAMES})")
     p.add_argument("--output", default="steering", help="the output Grad-CAM and occlusion explain: steering "
                                                         "(default) or throttle; VisualBackProp has one map for both")
@@ -36,9 +36,6 @@ def run(args) -> int:
     from ..explain.maps import check_method, check_output
     check_method(args.method)
     check_output(args.output)
-    if args.frames < 1:
-        from ..explain.methods import ExplainError
-        raise ExplainError(f"--frames must be at least 1, got {args.frames}")
     obj = load_checkpoint(args.checkpoint)
     dataset = open_matching_dataset(args.data, obj["meta"], args.checkpoint) if args.data else None
     return explain(args, obj, dataset)

@@ -18,6 +18,7 @@ from ..gta.gamepad import (
     calibrate,
     list_joysticks,
 )
+from .common import DEADZONE, JOYSTICK_INDEX, LIVE_SECONDS
 
 
 def format_state(state) -> str:
@@ -122,10 +123,10 @@ def add_arguments(p) -> None:
                      "joystick axes. --calibrate finds the steering and trigger axes (drivers number them "
                      "differently), the pause/quit buttons and the strategy-tag buttons; --save writes the mapping "
                      "used by recording and driving.")
-    p.add_argument("--seconds", type=float, default=10.0, help="live view length, 0 = until quit (default 10)")
+    p.add_argument("--seconds", type=LIVE_SECONDS, default=10.0, help="live view length, 0 = until quit (default 10)")
     p.add_argument("--calibrate", action="store_true", help="guided calibration before the live view")
-    p.add_argument("--index", type=int, default=None, help="pygame joystick index (default: the saved one or 0)")
-    p.add_argument("--deadzone", type=float, default=None, help="stick deadzone 0..1 (default 0.08)")
+    p.add_argument("--index", type=JOYSTICK_INDEX, default=None, help="pygame joystick index (default: the saved one or 0)")
+    p.add_argument("--deadzone", type=DEADZONE, default=None, help="stick deadzone 0..1 (default 0.08)")
     p.add_argument("--api", choices=["auto", "controller", "joystick"], default=None,
                    help="auto (default): SDL GameController where SDL knows the pad, else joystick axes")
     p.add_argument("--mapping", default=str(DEFAULT_PATH), help=f"mapping to start from (default {DEFAULT_PATH})")

@@ -1,21 +1,21 @@
 """``e2e-course pipeline``: the whole course in one command (the README's main job)."""
 from __future__ import annotations
 
-from .common import add_inference, add_preset, add_progress, add_view
+from .common import PROCESSES, ROUNDS, SEED, add_inference, add_preset, add_progress, add_view
 
 
 def add_arguments(p) -> None:
     add_preset(p)
     p.add_argument("--out", default=None, help="run folder (default runs/PRESET); running again resumes it")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet weights file (default: torchvision's cache)")
     p.add_argument("--allow-random-init", action="store_true",
                    help="train VGG-19 with random frozen convs when ImageNet weights are missing (loudly noted)")
     p.add_argument("--suite", default="standard", metavar="LEVELS",
                    help="benchmark levels: a suite name (standard) or a comma list such as cruise,lag")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=PROCESSES, default=None,
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
-    p.add_argument("--iterations", type=int, default=0, metavar="K",
+    p.add_argument("--iterations", type=ROUNDS, default=0, metavar="K",
                    help="then K rounds of improving the data, the paper's Fig. 9 (default 0)")
     p.add_argument("--ways", default="mix,dagger", help="how rounds improve the data: mix (the paper's strategy "
                                                         "re-tuning), dagger, or both (default)")

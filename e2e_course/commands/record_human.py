@@ -7,24 +7,10 @@ person tags the strategy (keys 1/2/3/0, pad A/X/B) and the manifest says who dro
 """
 from __future__ import annotations
 
-from .common import add_scenario, add_view
+from .common import EPISODES, FPS, MINUTES, SEED, add_region, add_scenario, add_view, frame_size
 
 DRIVERS = ("keyboard", "pad")
 DEFAULT_WINDOW = "Grand Theft Auto V"
-
-
-def parse_size(text: str | None, option: str = "--resize"):
-    """``"320x180"`` -> (320, 180); None stays None."""
-    from ..errors import CourseError
-    if text is None:
-        return None
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise CourseError(f"{option} wants WIDTHxHEIGHT, e.g. 320x180, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise CourseError(f"{option} wants a positive WIDTHxHEIGHT, got {text!r}")
-    return w, h
 
 
 def capture_target(window: str | None, region) -> dict:
@@ -59,7 +45,7 @@ def make_driver(kind: str, mapping_path=None):
 def make_world(args, driver):
     from ..drive.backends import make_backend
     if args.backend == "gta":
-        return make_backend("gta", fps=args.fps, resize=parse_size(args.resize), human=getattr(driver, "reader", None),
+        return make_backend("gta", fps=args.fps, resize=args.resize, human=getattr(driver, "reader", None),
                             **capture_target(args.window, args.region))
     from ..evaluation.metrics import load_scenario_config
     scenario = load_scenario_config(args.scenario_config)
@@ -71,7 +57,6 @@ def make_world(args, driver):
 def run(args) -> int:
     from ..record.human import record_human
     kind = driver_kind(args)
-    parse_size(args.resize)                   # a bad --resize fails before a window or pad opens
     driver = make_driver(kind, args.mapping)
     try:
         backend = make_world(args, driver)
@@ -107,14 +92,13 @@ def add_arguments(p) -> None:
                    help="keyboard (arrows/WASD, 1/2/3 tag the strategy) or pad (Xbox pad, A/X/B tag); "
                         "default keyboard on highway, pad on gta")
     p.add_argument("--out", required=True, help="dataset folder (resumed if it exists)")
-    p.add_argument("--episodes", type=int, default=1)
-    p.add_argument("--minutes", type=float, default=None, help="stop each episode after this long")
-    p.add_argument("--seed", type=int, default=None, help="first episode's scenario seed (highway; default random)")
+    p.add_argument("--episodes", type=EPISODES, default=1)
+    p.add_argument("--minutes", type=MINUTES, default=None, help="stop each episode after this long")
+    p.add_argument("--seed", type=SEED, default=None, help="first episode's scenario seed (highway; default random)")
     p.add_argument("--mapping", default=None, metavar="PATH", help="pad mapping file (default: the saved one)")
     add_view(p)
     add_scenario(p)
     p.add_argument("--window", default=None, help=f"window title to capture (gta; default {DEFAULT_WINDOW!r})")
-    p.add_argument("--region", type=int, nargs=4, metavar=("LEFT", "TOP", "WIDTH", "HEIGHT"),
-                   help="screen region to capture (gta); with --window, a region inside the window")
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second recorded (gta)")
-    p.add_argument("--resize", metavar="WxH", help="store frames at this size, e.g. 320x180 (gta)")
+    add_region(p, "screen region to capture (gta); with --window, a region inside the window")
+    p.add_argument("--fps", type=FPS, default=10.0, help="frames per second recorded (gta)")
+    p.add_argument("--resize", type=frame_size, metavar="WxH", help="store frames at this size, e.g. 320x180 (gta)")

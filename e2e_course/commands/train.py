@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from ..learn.models import MODEL_KINDS
-from .common import add_preset, add_progress
+from .common import BATCH_SIZE, EPOCHS, LEARNING_RATE, LOADER_WORKERS, SEED, add_preset, add_progress
 
 
 def add_arguments(p) -> None:
@@ -14,18 +14,18 @@ def add_arguments(p) -> None:
     p.add_argument("--model", required=True, choices=MODEL_KINDS)
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder for checkpoints and history")
     add_preset(p)
-    p.add_argument("--epochs", type=int, help="maximum epochs (default: the preset's; paper 20)")
-    p.add_argument("--batch-size", type=int, help="default: the preset's (paper 128)")
+    p.add_argument("--epochs", type=EPOCHS, help="maximum epochs (default: the preset's; paper 20)")
+    p.add_argument("--batch-size", type=BATCH_SIZE, help="default: the preset's (paper 128)")
     p.add_argument("--resume", action="store_true", help="continue RUN_DIR/last.pt (model, optimizer, history)")
     p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet state_dict file (default: torchvision's cache)")
     p.add_argument("--allow-random-init", action="store_true",
                    help="a transfer model without pretrained weights: random conv filters (tests only; loudly warned)")
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--lr", type=LEARNING_RATE, default=1e-3, help="Adam learning rate (default 1e-3)")
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--device", default="auto", help="auto (CUDA, then mps, then CPU), cpu, cuda, cuda:1, mps")
     p.add_argument("--cache-dir", metavar="DIR", help="feature cache of transfer models (default "
                                                        "$E2E_COURSE_CACHE/features or ~/.cache/e2e_course/features)")
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    p.add_argument("--workers", type=LOADER_WORKERS, default=0, help="DataLoader worker processes (default 0)")
     add_progress(p)
 
 
