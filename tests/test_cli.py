@@ -88,7 +88,7 @@ def _one_line_error(capsys, argv) -> str:
     return err.strip()
 
 
-def _range_cases(option: str, action):
+def _range_cases(action):
     """(typed values, the range one of them breaks) for a NumberRange option, each slot of
     ``--region LEFT TOP WIDTH HEIGHT`` on its own."""
     ranges = RegionAction.ranges if isinstance(action, RegionAction) else (action.type,)
@@ -97,7 +97,8 @@ def _range_cases(option: str, action):
             values = [str(r.hi) for r in ranges]
             values[slot] = bad
             yield values, allowed
-        assert allowed(str(allowed.hi)) == allowed.hi and allowed(str(allowed.lo + allowed.lo_open)) > allowed.lo - 1
+        assert allowed(str(allowed.hi)) == allowed.hi                  # the ends are in
+        assert allowed.lo_open or allowed(str(allowed.lo)) == allowed.lo
 
 
 WITHOUT_NUMBERS = {"dataset-info", "compare", "fetch-weights"}
@@ -109,7 +110,7 @@ def test_every_numeric_option_is_range_checked_while_parsing(command, capsys):
     for option, action in _options(command):
         assert action.type not in (int, float), f"{command} {option}: type={action.type.__name__} has no range"
         if isinstance(action.type, NumberRange) or isinstance(action, RegionAction):
-            for values, allowed in _range_cases(option, action):
+            for values, allowed in _range_cases(action):
                 line = _one_line_error(capsys, [command, option, *values])
                 assert line.startswith(f"e2e-course {command}: error: argument {option}: ")
                 assert allowed.describe() in line, line
