@@ -46,6 +46,8 @@ shown = pygame.surfarray.array3d(pygame.display.get_surface()).swapaxes(0, 1)
 k = shown.shape[1] // obs.shape[1]
 print(pygame.display.get_driver(), k, shown.shape[1] >= 600, env.render() is None,
       np.array_equal(shown[::k, ::k], obs), obs.std() > 5)
+import torch                                  # torch's compiler (triton) loads fine beside the window
+torch.optim.Adam([torch.zeros(1, requires_grad=True)])
 env.close()
 """
 

@@ -161,6 +161,9 @@ class Window:
 
     def __init__(self):
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        # a plain window surface: SDL's OpenGL one loads Mesa's LLVM, whose symbols crash the LLVM
+        # inside triton when torch loads it later in the same process (creating an optimizer does)
+        os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
         import pygame
         self.pygame, self.screen, self.clock = pygame, None, pygame.time.Clock()
         try:
