@@ -94,11 +94,9 @@ class DashcamView:
         return self.renderer.render(self.sim.road, self.sim.vehicle, labels=labels, shift_m=shift_m)
 
 
-def make_view(view: str, sim, scenario: dict | None = None, in_process: bool = False):
-    """The view object for ``view`` on simulator ``sim`` (a highway-env env). ``in_process`` is
-    refused: frames are drawn where the simulator steps (``collect --workers`` records in parallel)."""
-    if in_process:
-        raise ViewError("drawing frames in a second process was removed; collect records in parallel with --workers")
+def make_view(view: str, sim, scenario: dict | None = None):
+    """The view object for ``view`` on simulator ``sim`` (a highway-env env); the scenario's
+    ``lighting`` and ``shadows`` light the dashcam."""
     scenario = scenario or {}
     if check_view(view) == "dashcam":
         return DashcamView(sim, scenario.get("lighting", "day"), scenario.get("shadows", 0.0))
