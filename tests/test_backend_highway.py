@@ -42,7 +42,7 @@ def test_frames_are_headless_coloured_and_views_differ_in_a_curve():
 
 
 def test_forced_drift_is_detected_as_out_of_lane():
-    b = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, render=False)
+    b = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, frames=False)
     obs = b.reset(seed=1)
     lateral, flagged_at = [], None
     for k in range(150):
@@ -58,7 +58,7 @@ def test_forced_drift_is_detected_as_out_of_lane():
 
 
 def test_collision_is_detected():
-    b = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, render=False)
+    b = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, frames=False)
     obs = b.reset(seed=2)
     assert b.spawn_vehicle_ahead(30.0, 8.0)
     for _ in range(150):
@@ -71,7 +71,7 @@ def test_collision_is_detected():
 
 
 def test_status_reports_car_ahead_and_curvature():
-    b = HighwayBackend(scenario={"vehicles_count": 0, "initial_lane_id": 0, "start_station": 900.0}, render=False)
+    b = HighwayBackend(scenario={"vehicles_count": 0, "initial_lane_id": 0, "start_station": 900.0}, frames=False)
     obs = b.reset(seed=3)
     assert obs.status.curvature == pytest.approx(1 / 700)      # the first right-hand curve
     b.spawn_vehicle_ahead(50.0, 15.0)

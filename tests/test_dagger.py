@@ -27,7 +27,7 @@ class Log(Observer):
 
 
 def test_the_model_drives_and_the_expert_labels_every_frame():
-    backend = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, render=False)
+    backend = HighwayBackend(scenario={"vehicles_count": 0, "curves": False, "initial_lane_id": 1}, frames=False)
     expert = ExpertDriver(mix="100,0,0")
     log = Log()
     run_episode(backend, DaggerDriver(SteerRight(), expert, beta=0.0), [log], seed=0, duration=2)
@@ -39,7 +39,7 @@ def test_the_model_drives_and_the_expert_labels_every_frame():
 
 
 def test_beta_mixes_expert_and_model_steps():
-    backend = HighwayBackend(scenario={"vehicles_count": 0, "curves": False}, render=False)
+    backend = HighwayBackend(scenario={"vehicles_count": 0, "curves": False}, frames=False)
     d = DaggerDriver(SteerRight(), ExpertDriver(mix="100,0,0"), beta=0.5, seed=1)
     run_episode(backend, d, seed=3, duration=6)
     assert 0.35 < d.expert_steps / d.steps < 0.65

@@ -97,10 +97,10 @@ def test_mismatched_checkpoint_is_refused_before_driving(tmp_path):
     wide = PreprocessConfig(left=0, right=400)
     d = ModelDriver(make_checkpoint(tmp_path / "m.pt", config=wide))
     with pytest.raises(ModelMismatchError, match="right"):
-        d.check_backend(HighwayBackend(render=False, scenario={"vehicles_count": 0}))
+        d.check_backend(HighwayBackend(frames=False, scenario={"vehicles_count": 0}))
     d = ModelDriver(make_checkpoint(tmp_path / "g.pt", frame_shape=[480, 640, 3], backend="gta"))
     with pytest.raises(ModelMismatchError, match="480, 640"):
-        d.check_backend(HighwayBackend(render=False, scenario={"vehicles_count": 0}))
+        d.check_backend(HighwayBackend(frames=False, scenario={"vehicles_count": 0}))
 
 
 def test_scenario_config_validation(tmp_path):

@@ -17,7 +17,7 @@ class Log(Observer):
 
 
 def test_expert_drives_ten_minutes_in_traffic_without_collision_or_departure():
-    b = HighwayBackend(scenario={"start_station": 150.0, "duration": 700, "vehicles_count": 20}, render=False)
+    b = HighwayBackend(scenario={"start_station": 150.0, "duration": 700, "vehicles_count": 20}, frames=False)
     e = ExpertDriver(seed=0)
     log = Log()
     s = run_episode(b, e, [log], seed=0, duration=600, on_failure="ignore")
@@ -36,7 +36,7 @@ def test_expert_drives_ten_minutes_in_traffic_without_collision_or_departure():
 
 def test_drift_labels_are_corrective_unless_executed_is_asked():
     for mode in ("corrective", "executed"):
-        b = HighwayBackend(scenario={"vehicles_count": 4, "curves": False}, render=False)
+        b = HighwayBackend(scenario={"vehicles_count": 4, "curves": False}, frames=False)
         e = ExpertDriver(mix="0,100,0", label_mode=mode, seed=1)
         log = Log()
         run_episode(b, e, [log], seed=1, duration=30)

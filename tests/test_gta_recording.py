@@ -8,7 +8,7 @@ import pytest
 from e2e_course.drive.backends import make_backend
 from e2e_course.drive.backends.gta import GTABackend, GTAConfig, GTAHooks
 from e2e_course.controls import Controls
-from e2e_course.data.dataset import STRATEGIES, open_dataset
+from e2e_course.data.dataset import FRAME_TAGS, open_dataset
 from e2e_course.drive.drivers.base import ConstantDriver
 from e2e_course.drive.drivers.gamepad import GamepadDriver
 from e2e_course.gta.fakes import ScriptedJoystick, SyntheticCapture, pad_frame
@@ -66,7 +66,7 @@ def test_pad_recording_writes_gta_dataset(tmp_path):
     # frame i is the screen grabbed before pad reading i (SyntheticCapture numbers its first row)
     assert [int(ds.frame(i)[0, 0, 0]) for i in range(6)] == [0, 1, 2, 3, 4, 5]
     meta = ds.meta
-    assert set(meta["strategy"]) == {STRATEGIES.index("human")}
+    assert set(meta["strategy"]) == {FRAME_TAGS.index("human")}
     assert np.isnan(meta["lateral_offset"]).all() and (meta["lane_index"] == -1).all()
     np.testing.assert_array_equal(meta["executed_steering"], ds.controls[:, 0])
     assert (np.diff(meta["time"]) > 0).all()

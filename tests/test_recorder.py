@@ -5,7 +5,7 @@ import pytest
 from fakes import DriftBackend
 
 from e2e_course.controls import Controls
-from e2e_course.data.dataset import STRATEGIES, DatasetError, open_dataset
+from e2e_course.data.dataset import FRAME_TAGS, DatasetError, open_dataset
 from e2e_course.drive.drivers import ConstantDriver, DriverOutput
 from e2e_course.drive.loop import run_episode
 from e2e_course.record.recorder import DatasetRecorder
@@ -43,7 +43,7 @@ def test_label_differs_from_executed_when_the_driver_says_so(tmp_path):
     run_episode(b, Drifter(), [rec], max_steps=5)
     ds = open_dataset(tmp_path / "d")
     assert np.allclose(ds.controls[:, 0], -12) and np.allclose(ds.meta["executed_steering"], 8)
-    assert set(ds.meta["strategy"]) == {STRATEGIES.index("recovery")}
+    assert set(ds.meta["strategy"]) == {FRAME_TAGS.index("recovery")}
 
 
 def test_crash_loses_at_most_one_flush_and_resume_appends(tmp_path):

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..errors import CourseError
-from .dataset import STRATEGIES
+from .dataset import FRAME_TAGS
 
 
 class BalanceError(CourseError, ValueError):
@@ -46,9 +46,9 @@ class BalanceConfig:
         if self.hist_bins is not None and (int(self.hist_bins) != self.hist_bins or self.hist_bins < 2):
             raise BalanceError(f"hist_bins must be an integer >= 2 or None, got {self.hist_bins}")
         if self.target_mix is not None:
-            bad = [k for k in self.target_mix if k not in STRATEGIES]
+            bad = [k for k in self.target_mix if k not in FRAME_TAGS]
             if bad:
-                raise BalanceError(f"target_mix: unknown strategy {bad}; expected some of {STRATEGIES}")
+                raise BalanceError(f"target_mix: unknown strategy {bad}; expected some of {FRAME_TAGS}")
             if any(not np.isfinite(v) or v < 0 for v in self.target_mix.values()) or sum(self.target_mix.values()) <= 0:
                 raise BalanceError(f"target_mix weights must be >= 0 with a positive sum, got {self.target_mix}")
 

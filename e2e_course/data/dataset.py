@@ -21,7 +21,9 @@ SCHEMA_VERSION = 1
 MANIFEST = "manifest.json"
 SHARD_DIR = "shards"
 # New names go at the end: a frame's strategy is stored as its index in this tuple.
-STRATEGIES = ("lane_center", "recovery", "braking", "human", "model", "side_camera", "dagger", "takeover")
+PAPER_STRATEGIES = ("lane_center", "recovery", "braking")       # the paper's three ways to drive, in its mix
+SOURCES = ("human", "model", "side_camera", "dagger", "takeover")   # labels no strategy made: who or what gave them
+FRAME_TAGS = PAPER_STRATEGIES + SOURCES       # a frame's tag; this order is part of the dataset format
 
 # Per-frame metadata, one structured row per frame (no object fields, so no pickle).
 META_DTYPE = np.dtype([
@@ -29,7 +31,7 @@ META_DTYPE = np.dtype([
     ("seed", "<i8"),                # reset seed of that episode
     ("step", "<i4"),                # step within the episode
     ("time", "<f4"),                # simulated seconds since the episode start
-    ("strategy", "u1"),             # index into STRATEGIES
+    ("strategy", "u1"),             # its tag: index into FRAME_TAGS
     ("speed", "<f4"),               # m/s
     ("lateral_offset", "<f4"),      # m from the lane centre, positive = right
     ("heading_error", "<f4"),       # rad, vehicle heading minus lane heading
@@ -120,7 +122,7 @@ def check_totals(root, manifest: dict, meta: np.ndarray) -> None:
         raise DatasetError(f"{where}: counts.frames is {counts.get('frames')!r} but the shards hold {len(meta)} "
                            "frames; the manifest was edited or is corrupt")
     names, per = np.unique(meta["strategy"], return_counts=True)
-    derived = {STRATEGIES[int(k)]: int(n) for k, n in zip(names, per)}
+    derived = {FRAME_TAGS[int(k)]: int(n) for k, n in zip(names, per)}
     stored = counts.get("per_strategy", {})
     for name in sorted(set(derived) | set(stored)):
         if stored.get(name, 0) != derived.get(name, 0):
@@ -250,7 +252,7 @@ class DrivingDataset:
     @property
     def strategies(self) -> np.ndarray:
         """Strategy name of every frame."""
-        return np.asarray(STRATEGIES)[self.meta["strategy"]]
+        return np.asarray(FRAME_TAGS)[self.meta["strategy"]]
 
     @property
     def episodes(self) -> np.ndarray:

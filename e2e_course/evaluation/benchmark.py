@@ -81,13 +81,13 @@ def run_job(job: dict) -> dict:
     config: EvalConfig = job["config"]
     kept = load_episodes(job)
     todo = [s for s in job["seeds"] if s not in kept]
-    backends = [make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))]
+    backends = [make_backend("highway", scenario=job["scenario"], view=job["view"], frames=job.get("frames", True))]
     driver = make_driver(job["spec"], job.get("threads"))
     gallery = FailureGallery(job["gallery"], job["driver"], backends[0].fps, saliency=gallery_saliency(job, driver)) \
         if job.get("gallery") else None
     batch = job.get("batch") or job["spec"].get("batch") or config.batch or \
         auto_batch(driver, backends[0].frame_shape, len(todo))
-    backends += [make_backend("highway", scenario=job["scenario"], view=job["view"], render=job.get("frames", True))
+    backends += [make_backend("highway", scenario=job["scenario"], view=job["view"], frames=job.get("frames", True))
                  for _ in range(min(batch, len(todo)) - 1)]
 
     def ended(row, summary, arrays):

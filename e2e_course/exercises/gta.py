@@ -97,7 +97,7 @@ def check_my_recording(path) -> bool:
     """Exercise 5: your own recording (``e2e-course record-human --out PATH``): a person's labels,
     and all three of the paper's strategies tagged."""
     from ..data.dataset import DatasetError, open_dataset
-    from ..record.human import PAPER_STRATEGIES
+    from ..data.dataset import PAPER_STRATEGIES
     try:
         ds = open_dataset(path)
     except DatasetError as exc:

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from ..controls import STEERING_MAX, THROTTLE_MAX, Controls
+from ..data.dataset import PAPER_STRATEGIES
 from ..errors import CourseError
 from ..files import atomic_write_json
 from .deps import require
@@ -34,7 +35,7 @@ DEFAULT_PATH = Path(os.environ.get("E2E_COURSE_GAMEPAD", Path.home() / ".e2e_cou
 # (steering, left trigger = brake, right trigger = throttle) for SDL's joystick API
 DEFAULT_AXES = {"win32": (0, 4, 5), "linux": (0, 2, 5), "darwin": (0, 4, 5)}
 APIS = ("auto", "controller", "joystick")
-TAG_STRATEGIES = ("lane_center", "recovery", "braking")      # the paper's three, as in the expert's mix
+TAG_STRATEGIES = PAPER_STRATEGIES        # the pad's tag buttons: the paper's three, as in the expert's mix
 TAG_MODES = ("toggle", "hold")
 DEFAULT_TAGS = {"lane_center": 0, "recovery": 2, "braking": 1}    # A, X, B
 UNTAGGED = "human"

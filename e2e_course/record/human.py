@@ -17,13 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..data.dataset import MANIFEST, SHARD_DIR, DatasetError, read_manifest
+from ..data.dataset import MANIFEST, PAPER_STRATEGIES, SHARD_DIR, DatasetError, read_manifest
 from ..drive.drivers.keyboard import STRATEGY_KEYS
 from ..drive.loop import Observer, run_episode
 from .folder import remove_lock_files
 from .recorder import DatasetRecorder
 
-PAPER_STRATEGIES = ("lane_center", "recovery", "braking")
 
 
 def driver_settings(driver) -> dict:

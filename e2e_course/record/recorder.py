@@ -31,7 +31,7 @@ from ..data.dataset import (
     META_DTYPE,
     SCHEMA_VERSION,
     SHARD_DIR,
-    STRATEGIES,
+    FRAME_TAGS,
     DatasetError,
     encode_frames,
     frame_encoding,
@@ -51,7 +51,7 @@ UNITS = {"steering": "-100 (left) .. 100 (right)", "throttle": "-60 (full brake)
 # -- the manifest ---------------------------------------------------------------------------------
 def new_manifest(backend: str, frame_shape, fps: float) -> dict:
     return {"schema_version": SCHEMA_VERSION, "backend": backend, "frame_shape": list(frame_shape),
-            "frame_dtype": "uint8", "fps": fps, "units": UNITS, "strategies": list(STRATEGIES),
+            "frame_dtype": "uint8", "fps": fps, "units": UNITS, "strategies": list(FRAME_TAGS),
             "package_version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
             "shards": [], "episodes": [], "counts": {"frames": 0, "per_strategy": {}},
             "seeds": [], "collisions": 0, "unintended_lane_departures": 0, "settings": {}}
@@ -172,7 +172,7 @@ def shard_number(manifest: dict) -> int:
 def meta_row(episode: int, seed, step: int, status, strategy: str, executed, lateral_offset=None) -> tuple:
     """One frame's metadata row (``META_DTYPE``'s fields, in order)."""
     lat = status.lateral_offset if lateral_offset is None else lateral_offset
-    return (episode, -1 if seed is None else seed, step, status.time, STRATEGIES.index(strategy), status.speed,
+    return (episode, -1 if seed is None else seed, step, status.time, FRAME_TAGS.index(strategy), status.speed,
             np.nan if lat is None else lat, np.nan if status.heading_error is None else status.heading_error,
             -1 if status.lane_index is None else status.lane_index, executed.steering, executed.throttle)
 
@@ -186,7 +186,7 @@ def add_counts(counts: dict, meta: np.ndarray) -> None:
     """Add a chunk's frames to ``counts`` (``frames`` and ``per_strategy``)."""
     counts["frames"] += len(meta)
     for k, n in zip(*np.unique(meta["strategy"], return_counts=True)):
-        name = STRATEGIES[int(k)]
+        name = FRAME_TAGS[int(k)]
         counts["per_strategy"][name] = counts["per_strategy"].get(name, 0) + int(n)
 
 

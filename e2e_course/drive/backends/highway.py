@@ -20,13 +20,13 @@ from .base import DrivingStatus, Observation
 class HighwayBackend:
     """The embedded default world. ``scenario``: settings of
     :data:`~e2e_course.sim.scenarios.SETTINGS` (lanes, traffic, curves, duration, lag, lighting);
-    ``road="highway-v0"`` for highway-env's stock straight road; ``render=False`` for black frames."""
+    ``road="highway-v0"`` for highway-env's stock straight road; ``frames=False`` for black frames (a status-only drive, fast)."""
 
     name = "highway"
 
     def __init__(self, scenario: dict | None = None, view: str = DEFAULT_VIEW, road: str = "course",
-                 render: bool = True, side_cameras: tuple = ()):
-        self.env = gym.make(ENV_ID, scenario=scenario, view=view, road=road, frames=render,
+                 frames: bool = True, side_cameras: tuple = ()):
+        self.env = gym.make(ENV_ID, scenario=scenario, view=view, road=road, frames=frames,
                             action_units="paper", side_cameras=side_cameras, disable_env_checker=True)
         self.task = self.env.unwrapped
         self.view, self.scenario = view, self.task.scenario
