@@ -79,6 +79,8 @@ PRESETS: dict[str, Preset] = {
 }
 
 
+MAX_SEED = 2 ** 31 - 1         # the largest reset seed every command accepts (numpy's and highway-env's)
+MAX_SIDE_CAMERA_M = 2.0        # half a lane: further out a side camera sees the next lane's centre
 MAX_COLLECT_WORKERS = 4        # collect's default simulator processes: one per core, at most this many
 
 

@@ -135,8 +135,9 @@ def test_a_worker_that_dies_is_named_in_one_line_and_the_others_write_what_they_
     assert_one_line(err, "was killed by SIGKILL; the other workers stopped after writing what they had recorded")
     assert "error:" in err and "worker " in err
     wait_until_gone(other, "the other worker")
-    kept = assert_intact(out)
-    assert collect(out, quick(frames=kept + 15)).frames == kept + 15
+    kept = len(open_dataset(out))      # the killed worker may have left a chunk it never listed: the next writer's
+    assert collect(out, quick(frames=kept + 15)).frames == kept + 15      # open tidies it
+    assert assert_intact(out) == kept + 15
 
 
 def test_ctrl_c_during_a_shard_merge_neither_duplicates_chunks_nor_leaves_a_lock(tmp_path, monkeypatch):

@@ -112,6 +112,7 @@ def test_open_pad_prefers_the_controller_api_and_falls_back(two_pads):
 def test_gamepad_test_prints_the_mapping_in_use(two_pads, capsys, tmp_path, monkeypatch):
     from e2e_course.commands import gamepad as cmd
     two_pads({0})
+    monkeypatch.setattr(cmd, "list_joysticks", gp.list_joysticks)    # cmd may have bound the real one earlier
     pressed_quit = [controller_frame()] * 2 + [controller_frame(buttons={SDL_BACK})]
     monkeypatch.setattr(cmd, "GamepadReader", lambda mapping, index=None: GamepadReader(
         mapping, controller=ScriptedController(pressed_quit), pump=None))

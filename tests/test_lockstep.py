@@ -113,10 +113,12 @@ def test_a_batch_or_worker_count_below_one_is_refused(tmp_path, capsys):
         with pytest.raises(BatchError, match="--batch must be a whole number >= 1"):
             check_count(bad, "--batch")
     for option in ("--batch", "--workers"):
-        assert main(["evaluate", "--driver", "constant", "--preset", "quick", option, "0", "--json",
-                     str(tmp_path / "m.json")]) != 0
+        with pytest.raises(SystemExit) as exit_:          # the option's range type stops it while parsing
+            main(["evaluate", "--driver", "constant", "--preset", "quick", option, "0", "--json",
+                  str(tmp_path / "m.json")])
+        assert exit_.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and f"{option} must be a whole number >= 1, got 0" in err[0]
+        assert len(err) == 1 and f"argument {option}: must be a whole number in [1, 64], got '0'" in err[0]
     assert not (tmp_path / "m.json").exists()
     with pytest.raises(BatchError, match="workers"):
         run_suite({"constant": CONSTANT}, replace(SHORT, levels="cruise", workers=0), tmp_path)

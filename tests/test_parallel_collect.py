@@ -54,17 +54,21 @@ def test_a_recorder_this_process_left_open_is_taken_over(tmp_path):
 
 
 @pytest.mark.parametrize("option, value, wanted", [
-    ("--frames", "0", "--frames must be at least 1, got 0"),
-    ("--workers", "0", "--workers must be from 1 to 64, got 0"),
-    ("--workers", "500", "--workers must be from 1 to 64, got 500"),
-    ("--seed", "-1", "--seed must be from 0 to 2147483647, got -1"),
-    ("--side-cameras", "5", "--side-cameras must be an offset in metres from 0 to 2, got 5.0"),
-    ("--side-cameras", "nan", "--side-cameras must be an offset in metres from 0 to 2, got nan"),
+    ("--frames", "0", "argument --frames: must be a whole number in [1, "),
+    ("--workers", "0", "argument --workers: must be a whole number in [1, 64], got '0'"),
+    ("--workers", "500", "argument --workers: must be a whole number in [1, 64], got '500'"),
+    ("--seed", "-1", "argument --seed: must be a whole number in [0, 2147483647], got '-1'"),
+    ("--side-cameras", "5", "argument --side-cameras: must be a number in [0, 2], got '5'"),
+    ("--side-cameras", "nan", "argument --side-cameras: must be a number in [0, 2], got 'nan'"),
     ("--mix", "50,50,50", "sum to 150, expected 100"),
 ])
 def test_numeric_options_are_range_checked_before_anything_is_written(tmp_path, capsys, option, value, wanted):
     out = tmp_path / "ds"
-    assert main(["collect", "--out", str(out), "--preset", "quick", option, value]) == 2
+    try:
+        code = main(["collect", "--out", str(out), "--preset", "quick", option, value])
+    except SystemExit as exit_:                     # argparse's range types stop it while parsing
+        code = exit_.code
+    assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and wanted in err[0], err
     assert not out.exists()

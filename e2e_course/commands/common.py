@@ -13,6 +13,8 @@ from ..presets import (
     CONSTANT_THROTTLE,
     DEFAULT_VIEW,
     ENV_VAR,
+    MAX_SEED,
+    MAX_SIDE_CAMERA_M,
     PRESETS,
     STEERING_GAIN,
     THROTTLE_CAP,
@@ -52,7 +54,7 @@ def _plain(x: float) -> str:
 
 
 # Ranges of the options (one home). Seeds: numpy's limit. Durations: the scenario's ``duration``.
-SEED = NumberRange(0, 2 ** 32 - 1)
+SEED = NumberRange(0, MAX_SEED)
 FRAMES = NumberRange(1, 10_000_000)
 EPISODES = NumberRange(1, 10_000)
 SECONDS = NumberRange(1.0, 36_000.0, whole=False)
@@ -66,7 +68,7 @@ ROUNDS = NumberRange(0, 100)
 GAIN = NumberRange(0.0, 10.0, whole=False, lo_open=True)
 FRACTION = NumberRange(0.0, 1.0, whole=False, lo_open=True)
 THROTTLE = NumberRange(-THROTTLE_MAX, THROTTLE_MAX, whole=False)
-SIDE_OFFSET_M = NumberRange(0.0, 3.0, whole=False)           # half the widest lane (6 m)
+SIDE_OFFSET_M = NumberRange(0.0, MAX_SIDE_CAMERA_M, whole=False)
 FPS = NumberRange(0.0, 120.0, whole=False, lo_open=True)
 MINUTES = NumberRange(0.0, 599.0, whole=False, lo_open=True)  # +5 s run-in stays within the scenario's duration
 PIXELS = NumberRange(1, 16_384)

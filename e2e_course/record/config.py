@@ -11,15 +11,13 @@ from dataclasses import dataclass, field, fields, replace
 
 from ..data.dataset import FRAME_ENCODINGS, META_DTYPE, DatasetError
 from ..drive.drivers.expert import parse_mix
-from ..presets import DEFAULT_VIEW, default_collect_workers, get_preset
+from ..presets import DEFAULT_VIEW, MAX_SEED, MAX_SIDE_CAMERA_M, default_collect_workers, get_preset
 from ..sim.camera import Camera
 from ..sim.scenarios import CONDITIONS
 from ..sim.views import TOPDOWN_SHAPE, VIEWS
 
 LABEL_MODES = ("corrective", "executed")
 MAX_WORKERS = 64
-MAX_SIDE_CAMERA_M = 2.0          # half a lane: further out a side camera sees the next lane's centre
-MAX_SEED = 2 ** 31 - 1           # numpy's and highway-env's reset seeds
 
 
 @dataclass(frozen=True)
