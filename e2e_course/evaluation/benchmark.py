@@ -19,6 +19,9 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
 from pathlib import Path
 
+import torch
+from tqdm.auto import tqdm
+
 from ..drive.backends import make_backend
 from ..drive.drivers import ConstantDriver
 from ..drive.drivers.expert import ExpertDriver
@@ -73,7 +76,6 @@ def run_job(job: dict) -> dict:
     by :func:`~e2e_course.drive.lockstep.auto_batch`); returns the metrics (and saves its failure
     gallery). With ``job["episodes"]`` (a folder) each episode is written there as it ends, and a
     job that runs again drives only the seeds not written yet."""
-    import torch
 
     if job.get("threads"):
         torch.set_num_threads(job["threads"])
@@ -158,7 +160,6 @@ def run_suite(drivers: dict, config: EvalConfig, out=None, log=print) -> dict:
 
     Returns ``{"suite", "preset", "view", "levels": {level: {"settings", "drivers": {name: metrics}}}}``.
     """
-    from tqdm.auto import tqdm
 
     names = level_names(config.levels)
     check_count(config.workers, "workers")

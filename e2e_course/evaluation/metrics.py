@@ -17,6 +17,7 @@ from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -211,7 +212,6 @@ class FailureGallery(Observer):
 
 def save_strip(path: Path, recent: list, n: int, title: str, saliency=None) -> Path:
     """``n`` frames evenly spaced over ``recent`` [(frame, controls)], side by side, as one PNG."""
-    import cv2
 
     picks = [recent[int(i)] for i in np.linspace(0, len(recent) - 1, min(n, len(recent)))]
     rows = [np.concatenate([overlay(f, c.steering, c.throttle, 2) for f, c in picks], axis=1)]

@@ -15,6 +15,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 import torch
 
@@ -278,7 +279,6 @@ class Explainer:
 
     def seen(self, frames) -> np.ndarray:
         """The region of each frame the model sees, at the model input size (uint8 RGB), for display."""
-        import cv2
         frames = np.asarray(frames)
         top, bottom, left, right = self.crop_box(frames.shape[-3:])
         size = (self.config.out_width, self.config.out_height)
@@ -324,7 +324,6 @@ class Explainer:
     # -- display ------------------------------------------------------------------------------
     def overlay(self, frame: np.ndarray, saliency_map=None, alpha: float = 0.5) -> np.ndarray:
         """The frame with the map in a colour map over the region the model sees and the rest dimmed."""
-        import cv2
 
         frame = np.asarray(frame)
         if saliency_map is None:

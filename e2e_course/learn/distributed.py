@@ -17,6 +17,7 @@ from datetime import timedelta
 
 import torch
 import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
 
 JOIN_TIMEOUT = timedelta(minutes=3)      # a process that never joins: an error, not a hang
 BACKEND_FOR = {"cuda": "nccl"}           # any other device: gloo
@@ -87,7 +88,6 @@ def wrap(module, ctx: Context, device):
     """The module as the processes train it: DistributedDataParallel in a distributed run."""
     if not ctx.distributed:
         return module
-    from torch.nn.parallel import DistributedDataParallel
     return DistributedDataParallel(module, device_ids=[device.index] if device.type == "cuda" else None)
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from ..data.augment import darken, flip, lateral_axis
 from ..data.dataset import dataset_view, open_dataset
@@ -168,7 +169,6 @@ def compute_features(frames_fn, indices, features, config, variant: Variant, set
     """Run the frozen conv stack over ``frames_fn(indices[k:k+batch])`` for all ``indices``, each frame
     as ``variant`` sees it (a dark variant's factor fixed by the frame's index; mixed precision on
     CUDA: the features are stored as float16 anyway)."""
-    from tqdm.auto import tqdm
 
     indices = np.asarray(indices, np.int64)
     device, batch_size = torch.device(settings.device), settings.batch_size

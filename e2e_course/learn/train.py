@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from tqdm.auto import tqdm
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.augment import Augmenter
@@ -585,7 +586,6 @@ def _train(ds, cfg: TrainConfig, run_dir: Path, session: Session, resume: bool, 
 
 def _train_one_epoch(trainer, inputs: Inputs, opt, cfg: TrainConfig, epoch: int, session: Session):
     """(mean loss, frames) of one epoch over every process; raises :class:`NonFiniteLoss`."""
-    from tqdm.auto import tqdm
     ctx = session.ctx
     bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
                disable=not session.progress, leave=False, unit="batch")

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from ..data.dataset import MANIFEST, PAPER_STRATEGIES, SHARD_DIR, DatasetError, read_manifest
+from ..drive.drivers.gamepad import GamepadDriver
 from ..drive.drivers.keyboard import STRATEGY_KEYS
 from ..drive.loop import Observer, run_episode
 from .folder import remove_lock_files
 from .recorder import DatasetRecorder
-
 
 
 def driver_settings(driver) -> dict:
@@ -78,7 +78,6 @@ def record_human(backend, out, driver=None, episodes: int = 1, duration: float |
     labels are human, the tag keys, and the view or screen grab. Returns the episode summaries.
     """
     if driver is None:
-        from ..drive.drivers.gamepad import GamepadDriver
         driver = GamepadDriver()
     settings = {**driver_settings(driver), **backend_settings(backend), **(extra or {})}
     try:

@@ -38,6 +38,7 @@ import tempfile
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.lane import CircularLane, SineLane, StraightLane
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
@@ -45,7 +46,7 @@ from ..errors import CourseError
 from ..presets import DEFAULT_VIEW
 from .road import CourseHighwayEnv
 from .scenarios import check_scenario
-from .views import ViewError, make_view
+from .views import TopDownView, ViewError, make_view
 
 ENV_ID = "e2e_course/Highway-v0"
 ROADS = ("course", "highway-v0")
@@ -123,7 +124,6 @@ def make_sim(road: str, scenario: dict):
     if road == "course":
         sim = CourseHighwayEnv(config=config, render_mode="rgb_array")
     else:
-        from highway_env.envs.highway_env import HighwayEnv
         allowed = set(HighwayEnv.default_config())
         config = {k: v for k, v in config.items() if k in allowed}
         sim = HighwayEnv(config={"duration": 10_000, **config}, render_mode="rgb_array")
@@ -324,7 +324,6 @@ class CourseEnv(gym.Env):
     def topdown(self) -> np.ndarray:
         """The heading-aligned top-down map of this instant (videos show it beside the dashcam)."""
         if getattr(self, "_topdown", None) is None:
-            from .views import TopDownView
             self._topdown = self.view if self.view_name == "heading" else TopDownView(self.sim, "heading")
         return self._topdown.render()
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from ...controls import NEUTRAL
-from ...gta.gamepad import UNTAGGED, init_pygame, next_strategy
+from ...gta.gamepad import UNTAGGED, GamepadReader, init_pygame, next_strategy
 from ..backends.base import Observation
 from .base import Driver, DriverOutput
 
@@ -40,7 +40,6 @@ class GamepadDriver(Driver):
                  realtime: bool | None = None, clock=time.perf_counter, sleep=time.sleep, say=print,
                  takeover_deadzone: float = 0.3):
         if reader is None:
-            from ...gta.gamepad import GamepadReader
             reader = GamepadReader()
         self.reader = reader
         self.show, self.rotate, self.realtime = show, rotate, realtime
