@@ -245,3 +245,16 @@ def test_stage_modules_import_at_the_top_except_slow_or_optional_libraries():
     unexplained = [f"{p.relative_to(PACKAGE)}:{line} {name}" for p, line, name, face in found
                    if not face and name.split(".")[0] not in LAZY_THIRD_PARTY]
     assert unexplained == [], "import these at the top of the module, or give the reason in LAZY_THIRD_PARTY"
+
+
+def test_the_public_face_names_each_stage_entry_without_loading_it_early():
+    code = ("import sys, e2e_course\n"
+            "print('LIGHT', 'torch' not in sys.modules and 'highway_env' not in sys.modules)\n"
+            "from e2e_course import collect, train, evaluate, run_suite, run_episode, Explainer\n"
+            "from e2e_course.record.collect import collect as c\nfrom e2e_course.learn.train import train as t\n"
+            "print('SAME', collect is c and train is t and evaluate.__module__ == 'e2e_course.evaluation.metrics')\n"
+            "print('ALL', all(hasattr(e2e_course, n) for n in e2e_course.__all__))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "LIGHT True" in out and "SAME True" in out and "ALL True" in out
+    probe = subprocess.run([sys.executable, "-c", "import e2e_course; e2e_course.colect"], capture_output=True, text=True)
+    assert probe.returncode != 0 and "has no attribute 'colect'" in probe.stderr
