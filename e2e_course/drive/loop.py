@@ -131,6 +131,8 @@ class EpisodeRun:
                  rules: EpisodeRules = EpisodeRules()):
         self.backend, self.driver, self.observers = backend, driver, list(observers)
         self.rules = rules
+        # duck-typed observers (no Observer base) may leave should_stop out
+        self._stops = [o.should_stop for o in self.observers if hasattr(o, "should_stop")]
         self.summary = EpisodeSummary(episode=episode, seed=seed)
         self.observation: Observation | None = None
         self.done = self._started = self._finished = False
@@ -172,7 +174,7 @@ class EpisodeRun:
             self.done = True
         elif rules.duration is not None and self.observation.status.time >= rules.duration - 1e-9:
             self.done = True
-        elif any(o.should_stop() for o in self.observers):
+        elif any(stop() for stop in self._stops):
             summary.ended_by, self.done = "observer", True
         return self.done
 

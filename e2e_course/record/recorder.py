@@ -211,10 +211,11 @@ class Changes:
             at = next((i for i, e in enumerate(manifest["episodes"]) if e["episode"] == episode["episode"]), None)
             if at is None:
                 manifest["episodes"].append(dict(episode))
-                if episode["seed"] is not None:
-                    manifest["seeds"].append(int(episode["seed"]))
             else:
                 manifest["episodes"][at] = dict(episode)
+            # workers commit in any order; readers see the episodes (and seeds) in episode order
+            manifest["episodes"].sort(key=lambda e: e["episode"])
+            manifest["seeds"] = [int(e["seed"]) for e in manifest["episodes"] if e["seed"] is not None]
 
 
 # -- the observer ---------------------------------------------------------------------------------
