@@ -42,7 +42,7 @@ from e2e_course.data.dataset import open_dataset
 from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.drive.drivers.expert import ExpertDriver
 from e2e_course.drive.loop import Observer, run_episode
-from e2e_course.presets import default_collect_workers
+from e2e_course.presets import default_workers
 from e2e_course.record.collect import collect
 from e2e_course.record.config import CollectConfig
 from e2e_course.record.recorder import DatasetRecorder
@@ -177,7 +177,7 @@ def main(argv=None) -> None:
     ap.add_argument("--vehicles", type=int, default=20, help="traffic (the laptop and paper presets use 20)")
     ap.add_argument("--view", default="dashcam", choices=["dashcam", "heading", "world"])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=default_collect_workers(),
+    ap.add_argument("--workers", type=int, default=default_workers(),
                     help="workers of the whole-collect comparison (default: collect's, one per core up to 4)")
     ap.add_argument("--frames", type=int, default=1500, help="frames per collect() in the collect comparison")
     args = ap.parse_args(argv)

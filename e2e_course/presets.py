@@ -81,13 +81,13 @@ PRESETS: dict[str, Preset] = {
 
 MAX_SEED = 2 ** 31 - 1         # the largest reset seed every command accepts (numpy's and highway-env's)
 MAX_SIDE_CAMERA_M = 2.0        # half a lane: further out a side camera sees the next lane's centre
-MAX_COLLECT_WORKERS = 4        # collect's default simulator processes: one per core, at most this many
+MAX_WORKERS = 4                # default simulator processes (collect, the benchmark): one per core, at most this many
 
 
-def default_collect_workers() -> int:
-    """``collect``'s default workers: one per CPU core this process may use, at most 4."""
+def default_workers() -> int:
+    """Worker processes of collect and the pipeline's benchmark: one per usable CPU core, at most 4."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(cores, MAX_COLLECT_WORKERS))
+    return max(1, min(cores, MAX_WORKERS))
 
 
 class PresetError(CourseError, ValueError):

@@ -8,7 +8,7 @@ from e2e_course.data.dataset import DatasetError, open_dataset
 from e2e_course.drive.backends.highway import HighwayBackend
 from e2e_course.drive.drivers.expert import ExpertDriver
 from e2e_course.drive.loop import run_episode
-from e2e_course.presets import MAX_COLLECT_WORKERS, default_collect_workers
+from e2e_course.presets import MAX_WORKERS, default_workers
 from e2e_course.record.collect import collect
 from e2e_course.record.config import CollectConfig
 from e2e_course.record.expert import SideCameraRecorder
@@ -43,8 +43,8 @@ def test_one_layout_that_two_workers_write_and_one_or_three_resume(tmp_path):
 
 
 def test_default_workers_are_one_per_core_up_to_four():
-    assert 1 <= default_collect_workers() <= MAX_COLLECT_WORKERS == 4
-    assert CollectConfig.from_preset("quick").workers == default_collect_workers()
+    assert 1 <= default_workers() <= MAX_WORKERS == 4
+    assert CollectConfig.from_preset("quick").workers == default_workers()
 
 
 def test_a_recorder_this_process_left_open_is_taken_over(tmp_path):

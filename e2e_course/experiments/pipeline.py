@@ -7,7 +7,6 @@ ImageNet weights install with the course), VGG-19 (the paper's) whenever its wei
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +21,7 @@ from ..learn.diagnose import diagnose_checkpoint
 from ..learn.train import TrainConfig, prepare_indices
 from ..learn.train_one import train_one
 from ..learn.weights import cache_path
-from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, get_preset
+from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, default_workers, get_preset
 from ..record.collect import collect
 from ..record.config import CollectConfig
 from ..report.figures import display_name
@@ -63,7 +62,7 @@ class PipelineConfig:
 
     @property
     def worker_count(self) -> int:
-        return self.workers or min(os.cpu_count() or 1, 4)
+        return self.workers or default_workers()
 
     def evaluation(self) -> EvalConfig:
         return EvalConfig.from_preset(self.sizes, levels=self.levels, gain=self.gain, cap=self.cap, view=self.view,

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields, replace
 
 from ..data.dataset import FRAME_ENCODINGS, META_DTYPE, DatasetError
 from ..drive.drivers.expert import parse_mix
-from ..presets import DEFAULT_VIEW, MAX_SEED, MAX_SIDE_CAMERA_M, default_collect_workers, get_preset
+from ..presets import DEFAULT_VIEW, MAX_SEED, MAX_SIDE_CAMERA_M, default_workers, get_preset
 from ..sim.camera import Camera
 from ..sim.scenarios import CONDITIONS
 from ..sim.views import TOPDOWN_SHAPE, VIEWS
@@ -59,7 +59,7 @@ class CollectConfig:
         given = {k: v for k, v in overrides.items() if v is not None}
         view = given.get("view", DEFAULT_VIEW)
         base = {"frames": p.collect_frames, "episode_seconds": p.episode_seconds, "vehicles_count": p.vehicles_count,
-                "conditions": p.collect_conditions, "workers": default_collect_workers(),
+                "conditions": p.collect_conditions, "workers": default_workers(),
                 "side_cameras": p.side_cameras_m if view == "dashcam" else None}
         return cls(**{**base, **given})
 
