@@ -1,7 +1,8 @@
 """Every default of a run, in one place (notebook 00 explains them).
 
 The paper's constants (the inference rule and the collection mix) are module constants;
-the run sizes are three presets: ``quick`` for CI and a first look (seconds to minutes),
+the run sizes are three presets: ``quick`` for CI and a first look (a few minutes; its models
+drive the course and its curves),
 ``laptop`` the learner default (tens of minutes on a CPU), ``paper`` the paper's scale
 (70,000 / 15,000 frames, 20 epochs, batch 128; a GPU recommended). Pick a preset with
 ``--preset`` or the ``E2E_COURSE_PRESET`` environment variable. Changing the paper's gain
@@ -9,10 +10,13 @@ is a one-line change here; every command, the pipeline and ``bench/`` read it.
 """
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 from .errors import CourseError
+from .files import atomic_write_json, shown
 
 # -- the paper's constants -------------------------------------------------------------------
 STEERING_GAIN = 1.5            # the model's steering is multiplied by this when it drives
@@ -51,6 +55,7 @@ class Preset:
                                           # towards collect_frames); None, every preset: the centre camera
                                           # only, as the paper had (bench/side_cameras.py: no gain overall)
     collect_conditions: tuple = COURSE_ONLY   # scenario names cycled per collection episode (notebook 01)
+    suite: str = "standard"    # the benchmark levels (a suite of e2e_course.sim.scenarios.SUITES)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -67,9 +72,9 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "quick": Preset("quick", collect_frames=600, episode_seconds=20, train_frames=500, val_frames=100,
-                    epochs=2, batch_size=64, patience=2, eval_episodes=6, eval_seconds=10,
-                    vehicles_count=12),
+    "quick": Preset("quick", collect_frames=3_000, episode_seconds=30, train_frames=2_500, val_frames=500,
+                    epochs=5, batch_size=64, patience=3, eval_episodes=6, eval_seconds=30,
+                    vehicles_count=12, suite="quick"),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
                      eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION),
@@ -107,3 +112,21 @@ def get_preset(name: "str | Preset | None" = None, **overrides) -> Preset:
         preset = PRESETS[name]
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return replace(preset, **overrides) if overrides else preset
+
+
+RUN_MARK = "preset.json"       # in a run folder: the preset whose run it holds
+
+
+def claim_run_folder(folder, preset: Preset) -> Path:
+    """Mark ``folder`` as ``preset``'s run folder, or refuse one that holds another preset's run
+    (nothing in it is touched); the notebooks and ``e2e-course pipeline`` call it first (notebook 00)."""
+    folder, mark = Path(folder), Path(folder) / RUN_MARK
+    if mark.is_file():
+        held = json.loads(mark.read_text()).get("preset")
+        if held != preset.name:
+            raise PresetError(f"{shown(folder)} holds a {held!r} run, not a {preset.name!r} one: use "
+                              f"runs/{preset.name}/ for the {preset.name!r} preset, or set {ENV_VAR}={held}")
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(mark, {"preset": preset.name, "sizes": preset.to_dict()})
+    return folder

@@ -20,7 +20,7 @@ from e2e_course.evaluation.metrics import (
 from e2e_course.drive.loop import EpisodeSummary, autonomy_percent, run_episode
 from e2e_course.learn.models import PilotNet
 from e2e_course.data.preprocess import PreprocessConfig, default_config
-from e2e_course.sim.scenarios import EVAL_SEED_BASE, ScenarioError
+from e2e_course.sim.scenarios import EVAL_SEED_BASE, LEVELS, ScenarioError, level_names
 
 
 def make_checkpoint(path, config=None, **extra):
@@ -145,7 +145,10 @@ def test_evaluate_command_writes_the_json_schema(tmp_path, capsys):
 
 def test_the_eval_config_comes_from_the_preset_with_overrides():
     c = EvalConfig.from_preset("quick", episodes=3, seconds=None, workers=2)
-    assert (c.preset, c.episodes, c.seconds, c.vehicles_count, c.workers) == ("quick", 3, 10, 12, 2)
+    assert (c.preset, c.episodes, c.seconds, c.vehicles_count, c.workers) == ("quick", 3, 30, 12, 2)
+    assert level_names(c.levels) == ["cruise", "curves"]                 # the quick preset's own suite
+    assert level_names(EvalConfig.from_preset("laptop").levels) == list(LEVELS)
+    assert EvalConfig.from_preset("quick", levels="lag").levels == "lag"
     assert c.seeds == [EVAL_SEED_BASE, EVAL_SEED_BASE + 1, EVAL_SEED_BASE + 2]
     with pytest.raises(AttributeError):
         c.episodes = 4

@@ -11,8 +11,9 @@ def add_arguments(p) -> None:
     p.add_argument("--weights", metavar="PATH", help="VGG-19 ImageNet weights file (default: torchvision's cache)")
     p.add_argument("--allow-random-init", action="store_true",
                    help="train VGG-19 with random frozen convs when ImageNet weights are missing (loudly noted)")
-    p.add_argument("--suite", default="standard", metavar="LEVELS",
-                   help="benchmark levels: a suite name (standard) or a comma list such as cruise,lag")
+    p.add_argument("--suite", default=None, metavar="LEVELS",
+                   help="benchmark levels: a suite name (standard, quick) or a comma list such as cruise,lag "
+                        "(default: the preset's, quick for quick and standard otherwise)")
     p.add_argument("--workers", type=PROCESSES, default=None,
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
     p.add_argument("--iterations", type=ROUNDS, default=0, metavar="K",

@@ -64,7 +64,8 @@ class EvalConfig:
     scenario drives seeds ``seed, seed + 1, ...``, the suite each of ``levels``' own held-out
     seeds. ``gain`` and ``cap`` are the paper's inference rule for model drivers; ``workers``
     evaluation processes run the suite's (driver, level) jobs, each driving ``batch`` episodes in
-    lockstep (:func:`~e2e_course.drive.lockstep.auto_batch` when None). :meth:`from_preset` fills it."""
+    lockstep (:func:`~e2e_course.drive.lockstep.auto_batch` when None). :meth:`from_preset` fills it,
+    ``levels`` with the preset's suite."""
 
     preset: str
     episodes: int
@@ -83,7 +84,7 @@ class EvalConfig:
     def from_preset(cls, preset=None, **overrides) -> "EvalConfig":
         """The preset's evaluation sizes; ``overrides`` that are not None replace fields."""
         p = get_preset(preset)
-        config = cls(p.name, p.eval_episodes, p.eval_seconds, p.vehicles_count)
+        config = cls(p.name, p.eval_episodes, p.eval_seconds, p.vehicles_count, levels=p.suite)
         return replace(config, **{k: v for k, v in overrides.items() if v is not None})
 
     @property

@@ -21,7 +21,8 @@ from ..learn.diagnose import diagnose_checkpoint
 from ..learn.train import TrainConfig, prepare_indices
 from ..learn.train_one import train_one
 from ..learn.weights import cache_path
-from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, default_workers, get_preset
+from ..presets import (DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, claim_run_folder, default_workers,
+                       get_preset)
 from ..record.collect import collect
 from ..record.config import CollectConfig
 from ..report.figures import display_name
@@ -38,9 +39,9 @@ class PipelineConfig:
 
     ``preset`` sizes every stage; ``seed`` seeds the recording and the training; VGG-19 trains with
     its ImageNet ``weights`` (default: torchvision's cache) or, when ``allow_random_init``, with
-    random filters; ``gain`` and ``cap`` are the paper's inference rule on the benchmark ``levels``,
-    run by ``workers`` processes (None: one per CPU core, at most 4); ``iterations`` rounds of
-    each of ``ways`` then improve the data, scored on ``iteration_levels``."""
+    random filters; ``gain`` and ``cap`` are the paper's inference rule on the benchmark ``levels``
+    (None: the preset's suite), run by ``workers`` processes (None: one per CPU core, at most 4);
+    ``iterations`` rounds of each of ``ways`` then improve the data, scored on ``iteration_levels``."""
 
     preset: Preset | str | None = None
     seed: int = 0
@@ -48,7 +49,7 @@ class PipelineConfig:
     allow_random_init: bool = False
     gain: float = STEERING_GAIN
     cap: float = THROTTLE_CAP
-    levels: str = "standard"
+    levels: str | None = None
     view: str = DEFAULT_VIEW
     workers: int | None = None
     iterations: int = 0
@@ -106,7 +107,7 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
 def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(), log=print) -> dict:
     """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
     sizes, out, view, seed = config.sizes, Path(out), config.view, config.seed
-    out.mkdir(parents=True, exist_ok=True)
+    claim_run_folder(out, sizes)
     log(f"[1/5] collect {sizes.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
     recorded = collect(out / "data", CollectConfig.from_preset(sizes, seed=seed, view=view, workers=config.workers,
                                                                progress=config.progress))

@@ -200,7 +200,10 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 CONDITIONS = {n: s for n, s in SCENARIOS.items() if s.purpose == "collect"}    # collection cycles them per episode
 LEVELS = {n: s for n, s in SCENARIOS.items() if s.purpose == "evaluate"}       # the benchmark drives each
 ALL_CONDITIONS = tuple(CONDITIONS)
-SUITES = {"standard": tuple(LEVELS), "cruise": ("cruise",)}
+# A suite is the levels one benchmark drives. "quick" keeps the two levels a model trained on the quick
+# preset's course-only recording can be asked to pass: the course itself and its tighter curves; traffic,
+# lighting, lag and unseen lanes need the laptop preset's three recorded conditions.
+SUITES = {"standard": tuple(LEVELS), "quick": ("cruise", "curves"), "cruise": ("cruise",)}
 
 
 class LevelError(ScenarioError):
