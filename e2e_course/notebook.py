@@ -17,7 +17,7 @@ import numpy as np
 
 from .files import course_root, shown  # noqa: F401  (notebooks import shown from here)
 from .plotting import in_notebook
-from .presets import get_preset
+from .presets import claim_run_folder, get_preset
 
 
 def seed_everything(seed: int) -> None:
@@ -53,29 +53,30 @@ def setup_notebook(seed: int = 0, quiet: bool = False):
 
 
 def run_folder(preset=None) -> Path:
-    """``runs/<preset>/`` at the top of the course, created if missing."""
-    folder = course_root() / "runs" / get_preset(preset).name
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    """``runs/<preset>/`` at the top of the course, created if missing; one holding another preset's
+    run is refused with a one-line :class:`~e2e_course.presets.PresetError`."""
+    p = get_preset(preset)
+    return claim_run_folder(course_root() / "runs" / p.name, p)
 
 
-def ensure_data(preset=None, seed: int = 0) -> Path:
+def ensure_data(preset=None, seed: int = 0, progress: bool = True) -> Path:
     """The run folder's expert dataset (``runs/<preset>/data``), recorded if missing (resumes a partial one)."""
     from .record.collect import collect
     from .record.config import CollectConfig
     p = get_preset(preset)
     data = run_folder(p) / "data"
-    collect(data, CollectConfig.from_preset(p, seed=seed, progress=False))
+    collect(data, CollectConfig.from_preset(p, seed=seed, progress=progress))
     return data
 
 
-def ensure_model(kind: str, preset=None, seed: int = 0, allow_random_init: bool = False) -> Path:
+def ensure_model(kind: str, preset=None, seed: int = 0, allow_random_init: bool = False,
+                 progress: bool = True) -> Path:
     """``runs/<preset>/<kind>/best.pt``, trained on :func:`ensure_data` if missing (resumes a partial run)."""
     from .learn.train import TrainConfig
     from .learn.train_one import train_one
     p = get_preset(preset)
-    data = ensure_data(p, seed)
+    data = ensure_data(p, seed, progress)
     config = TrainConfig.from_preset(p, model=kind, seed=seed, allow_random_init=allow_random_init)
-    done = train_one(data, run_folder(p) / kind, config, progress=False, log=lambda m: None)
+    done = train_one(data, run_folder(p) / kind, config, progress=progress, log=lambda m: None)
     return Path(done["checkpoint"])
 

@@ -38,3 +38,25 @@ def test_a_second_notebook_reuses_the_data_and_the_model(course):
     made = ckpt.stat().st_mtime_ns
     assert notebook.ensure_model("pilotnet", "quick") == ckpt and ckpt.stat().st_mtime_ns == made
     assert ckpt == course / "runs" / "quick" / "pilotnet" / "best.pt"
+
+
+def test_a_run_folder_holding_another_presets_run_is_refused_and_left_alone(course, monkeypatch):
+    folder = notebook.run_folder("quick")
+    assert (folder / presets.RUN_MARK).is_file()
+    (course / "runs" / "laptop").mkdir()
+    (course / "runs" / "laptop" / presets.RUN_MARK).write_bytes((folder / presets.RUN_MARK).read_bytes())
+    marked = sorted(p.name for p in (course / "runs" / "laptop").iterdir())
+    with pytest.raises(presets.PresetError) as err:
+        notebook.ensure_data("laptop")
+    message = str(err.value)
+    assert "\n" not in message and "'quick' run" in message and "'laptop'" in message
+    assert "E2E_COURSE_PRESET=quick" in message and str(course) not in message
+    assert sorted(p.name for p in (course / "runs" / "laptop").iterdir()) == marked    # nothing recorded there
+
+
+def test_the_pipeline_refuses_another_presets_run_folder_before_recording(course):
+    from e2e_course.experiments.pipeline import PipelineConfig, run_pipeline
+    notebook.run_folder("quick")
+    with pytest.raises(presets.PresetError, match="'quick' run, not a 'laptop' one"):
+        run_pipeline(course / "runs" / "quick", PipelineConfig(preset="laptop", progress=False), log=lambda m: None)
+    assert not (course / "runs" / "quick" / "data").exists()
