@@ -16,7 +16,7 @@ from .errors import CourseError
 DESCRIPTION = ("Learn highway driving end to end from demonstrations: record an expert (or yourself), "
                "balance and augment, train PilotNet against transfer models, let them drive and score "
                "them, on highway-env or GTA V.")
-EPILOG = "Start with: e2e-course pipeline --preset quick   (then open the notebooks: jupyter lab notebooks/)"
+EPILOG = "Start with: e2e-course pipeline --preset quick   (then open the course: jupyter lab notebooks/00_overview.ipynb)"
 
 # name: (module in e2e_course.commands, one line of help, aliases)
 COMMANDS = {
