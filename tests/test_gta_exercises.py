@@ -12,11 +12,22 @@ def verdict(capsys, ok, fn, *args):
     return capsys.readouterr().out
 
 
-def test_throttle_cap(capsys):
-    assert "right: the cap is 60 % of full forward throttle" in verdict(capsys, True, ex.check_throttle_cap, 36, -60)
-    assert "braking" in verdict(capsys, False, ex.check_throttle_cap, 36, -36)
-    assert "whole 120-unit range" in verdict(capsys, False, ex.check_throttle_cap, 12, -60)
-    assert "give two numbers" in verdict(capsys, False, ex.check_throttle_cap, None, "x")
+def test_pad_bytes(capsys):
+    # as a learner would: the prediction in paper units, the course's cap (36 of 60, braking uncapped),
+    # then the trigger's 0..255 travel
+    rt = round(min(0.9 * 60, 36) / 60 * 255)
+    lt = int(0.7 * 60 / 60 * 255 + 0.5)
+    assert (rt, lt) == ex.course_pad_bytes(0.9)[:1] + ex.course_pad_bytes(-0.7)[1:]
+    assert "right: RT 153, LT 179" in verdict(capsys, True, ex.check_pad_bytes, rt, lt)
+    answers = (str(rt), str(lt))
+    misses = [((lt, rt), "swap"), ((230, lt), "cap acts before the pad"), ((rt, 107), "touch braking"),
+              ((rt, lt - 1), "rounds half"), ((10, 20), "xusb_values"), ((None, "x"), "two whole numbers")]
+    for (a, b), hint in misses:
+        out = verdict(capsys, False, ex.check_pad_bytes, a, b)
+        assert hint in out
+        assert not any(n in out.replace(f"{a}", "").replace(f"{b}", "") for n in answers)
+    # the answer follows the prediction asked about
+    assert "right" in verdict(capsys, True, ex.check_pad_bytes, int(0.3 * 255 + 0.5), 128, (0.3, -0.5))
 
 
 def test_tag_mapping(capsys):

@@ -6,27 +6,52 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import correct, not_yet, number
+from .answers import correct, integer, not_yet, number
 
 PAPER_REGION = (701, 141)          # width, height of the paper's grab, sky already cut off
+PAD_PREDICTION = (0.9, -0.7)      # exercise 1: the network's throttle / 60, once forward, once braking
 
 
-def check_throttle_cap(full_throttle, full_brake) -> bool:
-    """Exercise 1: the throttle the course sends when the model predicts full throttle (+1.0)
-    and full brake (-1.0) under the paper's 60 % cap, in paper units (-60..60)."""
-    t, b = number(full_throttle), number(full_brake)
-    if t is None or b is None:
-        return not_yet("give two numbers in paper units, e.g. check_throttle_cap(36, -60); try "
-                                  "ModelDriver.controls_from_prediction or the table in section 7")
-    if t == 36 and b == -60:
-        return correct("the cap is 60 % of full forward throttle (36 of 60); braking is never capped")
-    if t == 36:
-        return not_yet(f"36 is right for throttle; but the cap does not touch braking: is {b:g} "
-                                  "what a full-brake prediction becomes?")
-    if t in (12, 72):
-        return not_yet(f"{t:g} reads the cap as 60 % of the whole 120-unit range; the course reads it as "
-                                  "60 % of full forward throttle")
-    return not_yet(f"{t:g} is not what the course sends: full throttle is 60 and the cap is 0.6 of it")
+def course_pad_bytes(throttle_norm: float) -> tuple[int, int]:
+    """(right trigger, left trigger) bytes the virtual Xbox pad gets when the model predicts
+    ``throttle_norm`` (throttle / 60): the course's inference rule, then the pad's mapping."""
+    from types import SimpleNamespace
+
+    from ..drive.drivers.model import ModelDriver
+    from ..gta.vpad import xusb_values
+    from ..presets import STEERING_GAIN, THROTTLE_CAP
+    rule = SimpleNamespace(steering_gain=STEERING_GAIN, throttle_cap=THROTTLE_CAP)   # no checkpoint needed
+    controls = ModelDriver.controls_from_prediction(rule, 0.0, throttle_norm).controls
+    _, left, right = xusb_values(controls)
+    return right, left
+
+
+def check_pad_bytes(right_trigger, left_trigger, prediction=PAD_PREDICTION) -> bool:
+    """Exercise 1: the right-trigger (throttle) byte the virtual pad gets for the first network
+    throttle in ``prediction`` and the left-trigger (brake) byte for the second (both 0..255)."""
+    from ..gta.vpad import XUSB_TRIGGER_MAX
+    from ..presets import THROTTLE_CAP
+    rt, lt = integer(right_trigger), integer(left_trigger)
+    if rt is None or lt is None:
+        return not_yet("give two whole numbers 0..255: the right trigger's byte, then the left trigger's; "
+                       "section 7's table shows how a prediction becomes bytes")
+    want_rt, _ = course_pad_bytes(prediction[0])
+    _, want_lt = course_pad_bytes(prediction[1])
+    if (rt, lt) == (want_rt, want_lt):
+        return correct(f"RT {want_rt}, LT {want_lt}: the cap acts on the prediction in paper units, before the "
+                       "pad; braking is never capped")
+    if (lt, rt) == (want_rt, want_lt):
+        return not_yet("the right trigger is the throttle, the left one the brake: swap them")
+    if rt != want_rt and rt == round(max(prediction[0], 0.0) * XUSB_TRIGGER_MAX):
+        return not_yet("the throttle cap acts before the pad: apply the course's inference rule to the "
+                       "prediction first (ModelDriver.controls_from_prediction)")
+    if rt == want_rt and lt == round(-min(prediction[1], 0.0) * THROTTLE_CAP * XUSB_TRIGGER_MAX):
+        return not_yet("the throttle byte is right; for the brake: does the course's cap touch braking?")
+    if rt == want_rt:
+        return not_yet("the throttle byte is right; for the brake: its paper units, then the trigger's travel "
+                       "(xusb_values rounds half away from zero)")
+    return not_yet("first paper units (the prediction x 60, then the cap), then the trigger's 0..255 travel "
+                   "(xusb_values in e2e_course/gta/vpad.py)")
 
 
 def check_tag_mapping(mapping) -> bool:
