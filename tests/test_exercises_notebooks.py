@@ -18,42 +18,55 @@ def verdict(capsys, ok, fn, *args, **kwargs):
 
 # -- notebook 00 ------------------------------------------------------------------------------
 def test_start_lanes(capsys):
-    truth = ov.start_lanes(range(3))
+    truth = ov.start_lanes(range(1, 4))
     assert set(truth.values()) <= {0, 1, 2, 3}
-    assert "right: start lanes" in verdict(capsys, True, ov.check_start_lanes, [truth[s] for s in range(3)], range(3))
-    assert "right" in verdict(capsys, True, ov.check_start_lanes, truth, range(3))
-    wrong = [(truth[0] + 1) % 4, truth[1], truth[2]]
-    assert "seeds [0]" in verdict(capsys, False, ov.check_start_lanes, wrong, range(3))
-    assert "give 3 lane numbers" in verdict(capsys, False, ov.check_start_lanes, None, range(3))
+    assert "right: start lanes" in verdict(capsys, True, ov.check_start_lanes, [truth[s] for s in range(1, 4)],
+                                           range(1, 4))
+    assert "right" in verdict(capsys, True, ov.check_start_lanes, truth, range(1, 4))
+    wrong = [(truth[1] + 1) % 4, truth[2], truth[3]]
+    out = verdict(capsys, False, ov.check_start_lanes, wrong, range(1, 4))
+    assert "1 of the 3 seeds start elsewhere" in out and str(truth[1]) not in out.replace("1 of the 3", "")
+    assert "give 3 lane numbers" in verdict(capsys, False, ov.check_start_lanes, None, range(1, 4))
+    assert "give 6 lane numbers, one per seed [1, 2, 3, 4, 5, 6]" in verdict(capsys, False, ov.check_start_lanes, [])
 
 
 def test_steady_speeds(capsys):
-    assert ov.steady_speed(23) == pytest.approx(24.77, abs=0.01)
-    assert ov.steady_speed(60) == 40.0
-    assert "right: 24.8 m/s and 40 m/s" in verdict(capsys, True, ov.check_steady_speeds, 24.8, 40)
-    assert "square root" in verdict(capsys, False, ov.check_steady_speeds, 613.3, 1600)
-    assert "for 60" in verdict(capsys, False, ov.check_steady_speeds, 24.8, 48.99)
-    assert "drag" in verdict(capsys, False, ov.check_steady_speeds, 30, 40)
-    assert "give two speeds" in verdict(capsys, False, ov.check_steady_speeds, "fast", None)
+    from e2e_course.sim.env import DRAG, ENGINE_ACC
+    v23 = (ENGINE_ACC * 23 / 60 / DRAG) ** 0.5          # as a learner solves pedal_acceleration(23, v) = 0
+    assert ov.steady_speed(23) == pytest.approx(v23)
+    assert ov.steady_speed(60) == 40.0                   # sqrt(4 / 0.0025) = 40, highway-env's top speed too
+    assert "right: 24.8 m/s and 40 m/s" in verdict(capsys, True, ov.check_steady_speeds, round(v23, 1), 40)
+    misses = [((613.3, 1600), "square root"), ((24.8, 48.99), "for 60"), ((30, 40), "drag"),
+              (("fast", None), "give two speeds")]
+    for args, hint in misses:
+        out = verdict(capsys, False, ov.check_steady_speeds, *args)
+        assert hint in out and "24.8" not in out.replace("24.8, 48.99", "")
 
 
 def test_constant_failure(capsys):
     seconds, kind = ov.constant_failure_time(1)
     assert seconds is not None and 0 < seconds < 60 and kind
     assert "right: no skill" in verdict(capsys, True, ov.check_constant_failure, {1: seconds + 0.1})
-    assert "seed(s) [1]" in verdict(capsys, False, ov.check_constant_failure, {1: seconds + 2})
+    out = verdict(capsys, False, ov.check_constant_failure, {1: seconds + 2})
+    assert "seed(s) [1]" in out and f"{seconds:.1f}" not in out
     assert "seed(s) [1]" in verdict(capsys, False, ov.check_constant_failure, {1: None})
+    shown, _ = ov.constant_failure_time(0)
+    assert "choose other seeds" in verdict(capsys, False, ov.check_constant_failure, {0: shown})
     assert "give a dict" in verdict(capsys, False, ov.check_constant_failure, [1, 2])
 
 
 # -- notebook 01 ------------------------------------------------------------------------------
 def test_failure_limits(capsys):
+    from e2e_course.report.figures import lane_limits
     right = {0: (-1.75, 2.75), 1: (-2.75, 2.75), 2: (-2.75, 1.75)}
+    assert right == {k: lane_limits(k, 3, 3.5) for k in range(3)}
     assert "right: {0: (-1.75, 2.75)" in verdict(capsys, True, col.check_failure_limits, right)
-    assert "outer lane" in verdict(capsys, False, col.check_failure_limits, {k: (-2.75, 2.75) for k in range(3)})
-    assert "road edge" in verdict(capsys, False, col.check_failure_limits, {k: (-1.75, 1.75) for k in range(3)})
-    assert "negative" in verdict(capsys, False, col.check_failure_limits, {k: (1.75, 2.75) for k in range(3)})
-    assert "one (left, right) pair" in verdict(capsys, False, col.check_failure_limits, {0: (-1, 1)})
+    misses = [({k: (-2.75, 2.75) for k in range(3)}, "outer lane"), ({k: (-1.75, 1.75) for k in range(3)}, "road edge"),
+              ({k: (1.75, 2.75) for k in range(3)}, "negative"), ({k: (-1, 1) for k in range(3)}, "section 3"),
+              ({0: (-1, 1)}, "one (left, right) pair")]
+    for answer, hint in misses:
+        out = verdict(capsys, False, col.check_failure_limits, answer)
+        assert hint in out and "1.75" not in out and "2.75" not in out
     four = {0: (-2.0, 3.0), 1: (-3.0, 3.0), 2: (-3.0, 3.0), 3: (-3.0, 2.0)}
     assert "right" in verdict(capsys, True, col.check_failure_limits, four, lanes=4, width=4.0)
 
@@ -74,6 +87,32 @@ def test_side_label(capsys):
     assert "25 m/s" in verdict(capsys, False, col.check_side_label, -9.87)
     assert "curvature" in verdict(capsys, False, col.check_side_label, -40)
     assert "one number" in verdict(capsys, False, col.check_side_label, None)
+
+
+def test_frame_address(capsys, tmp_path):
+    import numpy as np
+
+    from e2e_course import CollectConfig, collect, open_dataset
+    folder = tmp_path / "data"
+    collect(folder, CollectConfig.from_preset("quick", frames=180, episode_seconds=4.0, seed=0, workers=1,
+                                                 progress=False))
+    ds = open_dataset(folder)
+    fps = ds.manifest["fps"]
+    # as a learner would: the shard whose frames are episode 1's, and the row 2 s in
+    names = [s.name for s in ds.shards if (s.meta["episode"] == 1).any()]
+    assert len(names) == 1
+    shard = next(s for s in ds.shards if s.name == names[0])
+    row = int(np.flatnonzero(shard.meta["step"] == round(2.0 * fps))[0])
+    assert "right" in verdict(capsys, True, col.check_frame_address, (names[0], row), folder, seconds=2.0)
+    other = next(s.name for s in ds.shards if s.name != names[0])
+    misses = [((other, row), "another shard"), ((names[0], row + 1), "the right shard"),
+              (("shard-x", row), "not in manifest"), ("shard", "give (shard name, row)")]
+    for answer, hint in misses:
+        out = verdict(capsys, False, col.check_frame_address, answer, folder, seconds=2.0)
+        assert hint in out and names[0] not in out and f"{row}" not in out.replace(f"{row + 1}", "")
+    assert "no frame 60 s into episode 1" in verdict(capsys, False, col.check_frame_address, (names[0], 0),
+                                                     folder, seconds=60.0)
+    assert "not a folder" in verdict(capsys, False, col.check_frame_address, (names[0], 0), tmp_path / "none")
 
 
 # -- notebook 02 ------------------------------------------------------------------------------

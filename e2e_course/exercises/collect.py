@@ -1,4 +1,5 @@
-"""Checks for the exercises of notebook 01 (the failure rule, the camera, side cameras).
+"""Checks for the exercises of notebook 01 (the failure rule, the camera, side cameras) and of
+its appendix, notebook 07 (the dataset's shards and manifest).
 
 Each ``check_*`` function takes the learner's answer, prints whether it is right (with a hint
 when it is not) and returns True or False; none raises on a wrong or missing answer, so a
@@ -6,7 +7,7 @@ notebook runs from top to bottom before any exercise is done.
 """
 from __future__ import annotations
 
-from .answers import correct, not_yet, number, pair
+from .answers import correct, integer, not_yet, number, pair
 
 EXERCISE_POINT = (30.0, -2.0, 0.0)      # exercise 2: a ground point, car frame (m): ahead, right, up
 
@@ -35,8 +36,8 @@ def check_failure_limits(limits, lanes: int = 3, width: float = 3.5, car_width: 
     if all(abs(given[k][0] + width / 2) <= 0.01 and abs(given[k][1] - width / 2) <= 0.01 for k in given):
         return not_yet("width/2 is the road edge; between two lanes the rule waits until the whole car "
                                   "is past the marking")
-    return not_yet("use figures.lane_limits' rule: (width + car)/2 inside, width/2 on the side of a "
-                              "road edge (lane 0's left, the last lane's right)")
+    return not_yet("read the rule's two parts in section 3, both measured from the assigned lane's centre: "
+                   "which one fires first towards a neighbouring lane, and which towards the road's edge?")
 
 
 def check_projection(pixel, point=EXERCISE_POINT) -> bool:
@@ -88,3 +89,42 @@ def check_side_label(correction, shift_m: float = 0.5, speed: float = 20.0) -> b
         return not_yet(f"that is the correction at 25 m/s; this car drives {speed:g} m/s")
     return not_yet("the path y(x) = d/2 (1 + cos(pi x / L)), L = v x 2 s, starts with curvature "
                               "pi^2 d / (2 L^2); wheel angle = 5 m x curvature; full stick = 0.05 rad = 100")
+
+
+def frame_at(ds, episode: int, seconds: float) -> int | None:
+    """Global index of the frame recorded ``seconds`` simulated seconds into ``episode``, or None."""
+    import numpy as np
+    step = round(seconds * float(ds.manifest["fps"]))
+    rows = np.flatnonzero((ds.meta["episode"] == episode) & (ds.meta["step"] == step))
+    return int(rows[0]) if len(rows) else None
+
+
+def check_frame_address(address, data=None, episode: int = 1, seconds: float = 5.0) -> bool:
+    """Notebook 07, exercise 1: ``(shard name, row)`` of the frame recorded ``seconds`` simulated
+    seconds into ``episode`` (its step 0 at 0 s), in the dataset in ``data`` (default: the run
+    folder's ``data``)."""
+    from ..data.dataset import DatasetError, open_dataset
+    from ..notebook import run_folder
+    try:
+        ds = open_dataset(run_folder() / "data" if data is None else data)
+    except DatasetError as exc:
+        return not_yet(f"{exc}")
+    i = frame_at(ds, episode, seconds)
+    if i is None:
+        return not_yet(f"this dataset holds no frame {seconds:g} s into episode {episode}: record more")
+    try:
+        name, row = address
+    except (TypeError, ValueError):
+        return not_yet("give (shard name, row): the name as in manifest['shards'][k]['name'], the row a "
+                       "whole number counted from 0 inside that shard")
+    shard, want_row = ds.locate(i)
+    if str(name) not in [entry["name"] for entry in ds.manifest["shards"]]:
+        return not_yet("that name is not in manifest['shards']: copy a shard's 'name' field")
+    if str(name) != shard.name:
+        return not_yet(f"another shard: which shard's frames have meta['episode'] == {episode}? (when an "
+                       "episode ends, the recorder merges its one-second chunks into one shard)")
+    if integer(row) != want_row:
+        return not_yet("the right shard; now the row: which step is recorded that many simulated seconds "
+                       "in (the manifest's fps), and at which row of the shard does the episode start?")
+    return correct(f"{shard.name}[{want_row}]: one shard per finished episode, its rows the episode's steps; "
+                   "DrivingDataset reads the shards in the manifest's order")
