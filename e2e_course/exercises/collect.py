@@ -1,5 +1,5 @@
-"""Checks for the exercises of notebook 01 (the failure rule, the camera, side cameras) and of
-its appendix, notebook 07 (the dataset's shards and manifest).
+"""Checks for the exercises of notebook 01 (the failure rule, the camera) and of its appendix,
+notebook 07 (the dataset's shards and manifest, side cameras).
 
 Each ``check_*`` function takes the learner's answer, prints whether it is right (with a hint
 when it is not) and returns True or False; none raises on a wrong or missing answer, so a
