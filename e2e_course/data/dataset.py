@@ -1,6 +1,6 @@
 """The dataset on disk: ``.npy`` shards plus a JSON manifest (format: datasets/README.md).
 
-Written by :class:`e2e_course.record.recorder.DatasetRecorder`, read here; taught in notebook 01.
+Written by :class:`e2e_course.record.recorder.DatasetRecorder`, read here; taught in notebook 07 (the appendix).
 Everything loads with ``allow_pickle=False`` and frames are memory-mapped, so a paper-scale
 dataset (85,000 frames, under 4 GB) is never read into memory at once.
 """

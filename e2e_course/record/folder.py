@@ -1,4 +1,4 @@
-"""The dataset folder while it is written: who may write it, and what a crash left (notebook 01).
+"""The dataset folder while it is written: who may write it, and what a crash left (notebook 07, the appendix).
 
 * :class:`WriterLock` is an OS file lock (``filelock``) on ``.writer.lock``, held by the one
   recording that owns the folder (``collect``'s main process, or a lone recorder); the kernel

@@ -1,4 +1,4 @@
-"""Record frames and labels to a dataset folder (format: datasets/README.md; notebook 01).
+"""Record frames and labels to a dataset folder (format: datasets/README.md; notebook 07, the appendix).
 
 :class:`DatasetRecorder` is an observer of the closed loop, built from small pieces:
 

@@ -1,5 +1,5 @@
 """Several simulator processes recording one dataset, and how a recording stops
-(``e2e-course collect --workers N``; notebook 01).
+(``e2e-course collect --workers N``; notebook 07, the appendix).
 
 Each worker runs :func:`~e2e_course.record.expert.record_share` on its own episodes (worker ``k`` of
 ``N``: episodes and seeds ``k, k + N, ...`` after those already recorded) and commits its shards to
