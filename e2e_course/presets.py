@@ -32,6 +32,7 @@ CHANNELS_LAST_MODELS = ("efficientnet_lite0",)   # faster on a CPU in channels-l
 # The road and traffic the expert records in, by name: collection cycles a preset's conditions per
 # episode. Their settings (and the benchmark's levels) are in e2e_course.sim.scenarios.
 COURSE_ONLY = ("course",)
+COURSE_AND_CURVES = ("course", "tight curves")   # the quick suite's two levels, both demonstrated
 EVERY_CONDITION = ("course", "dense traffic", "tight curves")
 
 ENV_VAR = "E2E_COURSE_PRESET"
@@ -74,7 +75,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=3_000, episode_seconds=30, train_frames=2_500, val_frames=500,
                     epochs=5, batch_size=64, patience=3, eval_episodes=6, eval_seconds=30,
-                    vehicles_count=12, suite="quick"),
+                    vehicles_count=12, collect_conditions=COURSE_AND_CURVES, suite="quick"),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
                      eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION),

@@ -9,7 +9,7 @@ from e2e_course.record.config import CollectConfig, check_conditions
 from e2e_course.record.expert import ConditionBackends
 from e2e_course.data.dataset import DatasetError
 from e2e_course.presets import get_preset
-from e2e_course.sim.scenarios import CONDITIONS
+from e2e_course.sim.scenarios import CONDITIONS, level_names
 
 
 def _episodes(out):
@@ -46,8 +46,9 @@ def test_the_users_scenario_settings_override_a_conditions_and_the_condition_the
         .configs["dense traffic"]["vehicles_count"] == 30
 
 
-def test_presets_name_known_conditions_and_quick_records_the_course_only():
-    assert get_preset("quick").collect_conditions == ("course",)
+def test_presets_name_known_conditions_and_quick_records_the_levels_of_its_suite():
+    assert get_preset("quick").collect_conditions == ("course", "tight curves")
+    assert level_names(get_preset("quick").suite) == ["cruise", "curves"]
     assert get_preset("laptop").collect_conditions == tuple(CONDITIONS)
     for name in ("quick", "laptop", "paper"):
         assert check_conditions(get_preset(name).collect_conditions)

@@ -200,9 +200,9 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 CONDITIONS = {n: s for n, s in SCENARIOS.items() if s.purpose == "collect"}    # collection cycles them per episode
 LEVELS = {n: s for n, s in SCENARIOS.items() if s.purpose == "evaluate"}       # the benchmark drives each
 ALL_CONDITIONS = tuple(CONDITIONS)
-# A suite is the levels one benchmark drives. "quick" keeps the two levels a model trained on the quick
-# preset's course-only recording can be asked to pass: the course itself and its tighter curves; traffic,
-# lighting, lag and unseen lanes need the laptop preset's three recorded conditions.
+# A suite is the levels one benchmark drives. "quick" keeps the two levels the quick preset records
+# (the course and tight curves): a first run's small model can be asked to pass them; dense traffic,
+# dusk, lag and unseen lanes are the laptop preset's lesson.
 SUITES = {"standard": tuple(LEVELS), "quick": ("cruise", "curves"), "cruise": ("cruise",)}
 
 
