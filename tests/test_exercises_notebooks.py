@@ -87,10 +87,26 @@ def test_crop_rows(capsys):
     assert "two whole row numbers" in verdict(capsys, False, bal.check_crop_rows, "top", None)
 
 
-def test_flip_axes(capsys):
-    assert "right" in verdict(capsys, True, bal.check_flip_axes, 1, 0)
-    assert "swapped" in verdict(capsys, False, bal.check_flip_axes, 0, 1)
-    assert "give two axes" in verdict(capsys, False, bal.check_flip_axes, None, 0)
+def test_flipped_pixel(capsys):
+    import numpy as np
+
+    from e2e_course.data.augment import flip, lateral_axis
+    # the learner's way: mark the pixel in a frame of each view, flip it, find the mark
+    where = {}
+    for view, shape in (("dashcam", (88, 200, 3)), ("heading", (66, 232, 3))):
+        frame = np.zeros(shape, np.uint8)
+        frame[10, 50] = 255
+        where[view] = tuple(int(v) for v in np.argwhere(flip(frame, np.zeros(2), lateral_axis(view))[0][..., 0])[0])
+    right = verdict(capsys, True, bal.check_flipped_pixel, where["dashcam"], where["heading"])
+    assert right.startswith("right:")
+    misses = [verdict(capsys, False, bal.check_flipped_pixel, (55, 50), where["heading"]),        # wrong axis
+              verdict(capsys, False, bal.check_flipped_pixel, (10, 150), where["heading"]),       # n - i
+              verdict(capsys, False, bal.check_flipped_pixel, where["dashcam"], (10, 50)),        # not moved
+              verdict(capsys, False, bal.check_flipped_pixel, where["dashcam"], (55, 181))]       # both axes
+    assert "wrong axis" in misses[0] and "n - 1 - i" in misses[1] and "started" in misses[2] and "one axis" in misses[3]
+    assert "two (row, column) pairs" in verdict(capsys, False, bal.check_flipped_pixel, None, (1, 2))
+    for out in misses:
+        assert all(str(v) not in out for v in (*where["dashcam"], *where["heading"]) if v not in (10, 50, 1))
 
 
 def test_balanced_count(capsys):
@@ -112,9 +128,41 @@ def test_balanced_count_without_data(capsys, tmp_path):
 
 
 def test_dusk_factor(capsys):
-    want = bal.dusk_factor()
-    assert 0.3 < want < 0.9
+    import numpy as np
+
+    from e2e_course.data.preprocess import default_config
+    from e2e_course.drive.backends.highway import HighwayBackend
+    # the learner's way: render section 2's instant by day and at the lighting level, divide the crops' means
+    means = []
+    for light in ({}, {"lighting": "dusk", "shadows": 0.5}):
+        backend = HighwayBackend(scenario={"vehicles_count": 20, "start_station": 300.0, **light})
+        frame = backend.reset(seed=0).frame
+        backend.close()
+        top, bottom, left, right = default_config(frame.shape, "dashcam").crop_box(frame.shape)
+        means.append(frame[top:bottom, left:right].mean())
+    want = means[1] / means[0]
+    assert 0.2 < want < 0.9 and abs(want - bal.dusk_factor()) < 1e-9
     assert "right: about" in verdict(capsys, True, bal.check_dusk_factor, round(want, 2))
     assert "brightens" in verdict(capsys, False, bal.check_dusk_factor, 1.5)
-    assert "mean of the cropped rows" in verdict(capsys, False, bal.check_dusk_factor, want - 0.2)
+    miss = verdict(capsys, False, bal.check_dusk_factor, want - 0.2)
+    assert "mean of the cropped rows" in miss and f"{want:.2f}" not in miss
     assert "one number" in verdict(capsys, False, bal.check_dusk_factor, None)
+
+
+def test_turn_threshold_prediction(capsys):
+    from e2e_course.data.balance import BalanceConfig, balance_dataset
+    from e2e_course.data.dataset import open_dataset
+    ds = open_dataset(SAMPLE)
+    n = len(balance_dataset(ds, BalanceConfig(turn_threshold=0.15), seed=0)[0])
+    out = verdict(capsys, True, bal.check_turn_threshold, n + 7, n, data=SAMPLE)
+    assert f"right: {n} frames" in out and "7 over" in out
+    assert "exact" in verdict(capsys, True, bal.check_turn_threshold, n, n, data=SAMPLE)
+    plain = len(balance_dataset(ds, BalanceConfig(), seed=0)[0])
+    misses = [verdict(capsys, False, bal.check_turn_threshold, n, n + 3, data=SAMPLE)]
+    if plain != n:
+        misses.append(verdict(capsys, False, bal.check_turn_threshold, n, plain, data=SAMPLE))
+        assert "default threshold" in misses[-1]
+    assert "prediction first" in verdict(capsys, False, bal.check_turn_threshold, None, n, data=SAMPLE)
+    assert "then measure" in verdict(capsys, False, bal.check_turn_threshold, 10, "many", data=SAMPLE)
+    assert "run notebook 01" in verdict(capsys, False, bal.check_turn_threshold, 10, 10, data=SAMPLE / "missing")
+    assert all(str(n) not in m for m in misses)

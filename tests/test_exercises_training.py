@@ -20,21 +20,29 @@ def data(tmp_path_factory):
     return record_labelled(tmp_path_factory.mktemp("ds") / "lines", LearnableBackend, 4, 25)
 
 
-def test_mean_baseline(capsys, data):
+def test_throttle_baseline(capsys, data):
     from e2e_course.data.dataset import open_dataset
     from e2e_course.experiments.pipeline import baseline_val_loss
     from e2e_course.learn.train import TrainConfig, prepare_indices
     ds = open_dataset(data)
-    want = baseline_val_loss(ds, "quick", 0)
-    assert "right: " in verdict(capsys, True, tx.check_mean_baseline, want, data, "quick")
+    # the learner's way: the split of section 4, normalised labels, the throttle column
     train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset("quick", seed=0))
+    y = ds.controls / np.array([100, 60], np.float32)
+    want = float(((y[val_idx, 1] - y[train_idx, 1].mean()) ** 2).mean())
+    assert "right: " in verdict(capsys, True, tx.check_throttle_baseline, want, data, "quick")
+    both = baseline_val_loss(ds, "quick", 0)                      # what section 4 prints
+    steering = float(((y[val_idx, 0] - y[train_idx, 0].mean()) ** 2).mean())
     raw = ds.controls
-    unnormalised = float(((raw[val_idx] - raw[train_idx].mean(0)) ** 2).mean())
-    assert "paper units" in verdict(capsys, False, tx.check_mean_baseline, unnormalised, data, "quick")
-    assert "averages them" in verdict(capsys, False, tx.check_mean_baseline, 2 * want, data, "quick")
-    assert "is not it" in verdict(capsys, False, tx.check_mean_baseline, want + 1.0, data, "quick")
-    assert "give one number" in verdict(capsys, False, tx.check_mean_baseline, "x", data, "quick")
-    assert "cannot read the dataset" in verdict(capsys, False, tx.check_mean_baseline, 0.1, data.parent / "none")
+    unnormalised = float(((raw[val_idx, 1] - raw[train_idx, 1].mean()) ** 2).mean())
+    misses = [verdict(capsys, False, tx.check_throttle_baseline, both, data, "quick"),
+              verdict(capsys, False, tx.check_throttle_baseline, steering, data, "quick"),
+              verdict(capsys, False, tx.check_throttle_baseline, unnormalised, data, "quick"),
+              verdict(capsys, False, tx.check_throttle_baseline, want + 1.0, data, "quick")]
+    assert "throttle column alone" in misses[0] and "steering column" in misses[1]
+    assert "paper units" in misses[2] and "is not it" in misses[3]
+    assert all(f"{want:.4f}" not in m and f"{want:g}" not in m for m in misses)
+    assert "give one number" in verdict(capsys, False, tx.check_throttle_baseline, "x", data, "quick")
+    assert "cannot read the dataset" in verdict(capsys, False, tx.check_throttle_baseline, 0.1, data.parent / "none")
 
 
 def test_head_parameters(capsys):
@@ -70,16 +78,62 @@ def test_time_to_reach(capsys, tmp_path):
     assert "no finished run" in verdict(capsys, False, tx.check_time_to_reach, 15.0, tmp_path / "missing", 0.1)
 
 
-def test_dropout_run(capsys, data, tmp_path):
+FAST = {"preset": "quick", "progress": False, "log": None}
+
+
+@pytest.fixture(scope="module")
+def default_run(data, tmp_path_factory):
     from e2e_course.learn.train import train
-    fast = {"preset": "quick", "epochs": 1, "batch_size": 32, "progress": False, "log": None}
-    assert "no run in" in verdict(capsys, False, tx.check_dropout_run, tmp_path / "exercise-dropout")
-    train(data, "pilotnet", tmp_path / "pilotnet", **fast)
-    train(data, "pilotnet", tmp_path / "wrong", model_config={"dropout": 0.1}, **fast)
-    assert "dropout is 0.1" in verdict(capsys, False, tx.check_dropout_run, tmp_path / "wrong")
-    train(data, "pilotnet", tmp_path / "exercise-dropout", model_config={"dropout": 0.3}, **fast)
-    out = verdict(capsys, True, tx.check_dropout_run, tmp_path / "exercise-dropout")
-    assert "right: best validation loss" in out and "without dropout" in out
+    root = tmp_path_factory.mktemp("runs")
+    train(data, "pilotnet", root / "pilotnet", **FAST)
+    return root
+
+
+def test_dropout_run(capsys, data, default_run):
+    from e2e_course.learn.train import train
+    root = default_run
+    assert "no run in" in verdict(capsys, False, tx.check_dropout_run, 0.0, root / "exercise-dropout", preset="quick")
+    train(data, "pilotnet", root / "short", model_config={"dropout": 0.3}, epochs=1, **FAST)
+    assert "epochs differ" in verdict(capsys, False, tx.check_dropout_run, 0.0, root / "short", preset="quick")
+    train(data, "pilotnet", root / "wrong", model_config={"dropout": 0.1}, **FAST)
+    assert "dropout is 0.1" in verdict(capsys, False, tx.check_dropout_run, 0.0, root / "wrong", preset="quick")
+    run = root / "exercise-dropout"
+    train(data, "pilotnet", run, model_config={"dropout": 0.3}, **FAST)
+    # the learner's reading of history.json: the best epoch's train_loss - val_loss
+    rows = json.loads((run / "history.json").read_text())["epochs"]
+    best = min(rows, key=lambda e: e["val_loss"])
+    gap = best["train_loss"] - best["val_loss"]
+    out = verdict(capsys, True, tx.check_dropout_run, gap, run, preset="quick")
+    assert "right: train - val" in out and "without dropout" in out
+    misses = [verdict(capsys, False, tx.check_dropout_run, gap + 0.5, run, preset="quick"),
+              verdict(capsys, False, tx.check_dropout_run, -gap if abs(gap) > 1e-3 else gap + 1, run, preset="quick")]
+    assert all(f"{gap:+.4f}" not in m and f"{gap:.4f}" not in m for m in misses)
+    assert "now give one number" in verdict(capsys, False, tx.check_dropout_run, None, run, preset="quick")
+
+
+def test_no_flip_run(capsys, data, default_run):
+    from e2e_course.data.augment import Augmenter
+    from e2e_course.data.dataset import open_dataset
+    from e2e_course.learn.checkpoint import load_model
+    from e2e_course.learn.diagnose import predict_frames
+    from e2e_course.learn.train import TrainConfig, prepare_indices, train
+    root, ds = default_run, open_dataset(data)
+    run = root / "exercise-no-flip"
+    ask = {"data": data, "preset": "quick"}
+    assert "prediction first" in verdict(capsys, False, tx.check_no_flip_run, None, 1.0, run, **ask)
+    assert "no run in" in verdict(capsys, False, tx.check_no_flip_run, 1.0, 1.0, run, **ask)
+    train(data, "pilotnet", root / "flipped", **FAST)
+    assert "switch off the flip" in verdict(capsys, False, tx.check_no_flip_run, 1.0, 1.0, root / "flipped", **ask)
+    train(data, "pilotnet", run, augment=Augmenter.for_view("heading", p_flip=0.0), **FAST)
+    # the learner's measurement: mean predicted minus labelled steering on section 4's validation frames
+    _, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset("quick", seed=0))
+    model, meta = load_model(run / "best.pt")
+    bias = float((predict_frames(model, meta, ds, val_idx)[:, 0] - ds.controls[val_idx, 0]).mean())
+    assert "now measure" in verdict(capsys, False, tx.check_no_flip_run, 2.0, None, run, **ask)
+    out = verdict(capsys, True, tx.check_no_flip_run, 2.0, bias, run, **ask)
+    assert "right: the run steers" in out and "you predicted +2.0" in out and "default PilotNet" in out
+    miss = verdict(capsys, False, tx.check_no_flip_run, 2.0, bias + 5.0, run, **ask)
+    assert "not this run's bias" in miss and f"{bias:+.1f}" not in miss and f"{bias:.1f}" not in miss
 
 
 # -- notebook 04 ------------------------------------------------------------------------------------
@@ -131,7 +185,7 @@ def test_dagger_round(capsys):
 
 
 def test_checks_never_raise_on_odd_input(capsys):
-    for fn, args in [(tx.check_mean_baseline, (object(),)), (tx.check_head_parameters, ([1, 2],)),
+    for fn, args in [(tx.check_throttle_baseline, (object(),)), (tx.check_head_parameters, ([1, 2],)),
                      (tx.check_time_to_reach, (float("nan"),)), (dx.check_gain_and_cap, ("ab", (1, 2, 3))),
                      (dx.check_dagger_round, (np.nan, "x", 3))]:
         assert fn(*args) is False

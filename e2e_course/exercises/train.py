@@ -27,39 +27,54 @@ def _close(a: float, b: float, rel: float, abs_: float = 0.0) -> bool:
     return abs(a - b) <= max(rel * abs(b), abs_)
 
 
-def check_mean_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
-    """Exercise 1: the validation MSE of always predicting the training frames' mean label
-    (normalised labels: steering / 100, throttle / 60; the MSE averages both outputs)."""
-    from ..experiments.pipeline import baseline_val_loss
-    v = number(value)
-    if v is None:
-        return not_yet("give one number, the validation MSE; start from "
-                                  "y = ds.controls / [100, 60] and y[train_idx].mean(0)")
-    try:
-        from ..data.dataset import open_dataset
-        ds = open_dataset(data if data is not None else _run_folder(preset) / "data")
-        want = baseline_val_loss(ds, preset, seed)
-    except Exception as exc:          # noqa: BLE001 (a check reports, it never raises)
-        return not_yet(f"cannot read the dataset to check against ({type(exc).__name__}: {exc}); "
-                                  "run the notebook's first cells (ensure_data) first")
-    if _close(v, want, 1e-3, 1e-6):
-        return correct(f"{want:.4f}: every model of the notebook must score below it")
+def _labels(ds) -> np.ndarray:
     from ..controls import STEERING_MAX, THROTTLE_MAX
+    return ds.controls / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)
+
+
+def throttle_baseline(ds, preset=None, seed: int = 0) -> float:
+    """Validation MSE of the throttle output (throttle / 60) when always predicting the training
+    frames' mean throttle, on the split ``train`` makes with ``preset`` and ``seed``."""
     from ..learn.train import TrainConfig, prepare_indices
     train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
-    raw = ds.controls
-    y = raw / np.array([STEERING_MAX, THROTTLE_MAX], np.float32)
-    unnormalised = float(((raw[val_idx] - raw[train_idx].mean(0)) ** 2).mean())
-    val_mean = float(((y[val_idx] - y[val_idx].mean(0)) ** 2).mean())
-    if _close(v, unnormalised, 1e-3):
-        return not_yet("that is the MSE in paper units; divide steering by 100 and throttle by 60 first")
-    if _close(v, val_mean, 1e-3):
-        return not_yet("that predicts the mean of the validation labels, which a model cannot know; "
-                                  "use the mean of the training labels")
-    if _close(v, 2 * want, 1e-3):
-        return not_yet("you summed the two outputs' errors; the MSE averages them")
-    return not_yet(f"{v:g} is not it: the mean of the training labels (balanced training frames, "
-                              "normalised), then the squared error on every validation frame, averaged")
+    y = _labels(ds)[:, 1]
+    return float(((y[val_idx] - y[train_idx].mean()) ** 2).mean())
+
+
+def check_throttle_baseline(value, data=None, preset=None, seed: int = 0) -> bool:
+    """Exercise 1: the throttle part alone of the predict-the-mean validation MSE (throttle / 60,
+    the training frames' mean throttle predicted for every validation frame)."""
+    v = number(value)
+    if v is None:
+        return not_yet("give one number, the throttle column's validation MSE; start from "
+                       "y = ds.controls / [100, 60] and y[train_idx].mean(0)")
+    try:
+        from ..data.dataset import open_dataset
+        from ..learn.train import TrainConfig, prepare_indices
+        ds = open_dataset(data if data is not None else _run_folder(preset) / "data")
+        want = throttle_baseline(ds, preset, seed)
+        train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
+    except Exception as exc:          # noqa: BLE001 (a check reports, it never raises)
+        return not_yet(f"cannot read the dataset to check against ({type(exc).__name__}: {exc}); "
+                       "run the notebook's first cells (ensure_data) first")
+    if _close(v, want, 1e-3, 1e-6):
+        return correct(f"{want:.4f}: compare it with the models' throttle RMSE (in /60: its square root "
+                       f"is {np.sqrt(want) * 60:.1f}); throttle is the output a single frame says least about")
+    y, raw = _labels(ds), ds.controls
+    mistakes = {
+        "that averages both outputs; the exercise asks for the throttle column alone":
+            float(((y[val_idx] - y[train_idx].mean(0)) ** 2).mean()),
+        "that is the steering column; throttle is the second": float(((y[val_idx, 0] - y[train_idx, 0].mean()) ** 2).mean()),
+        "that is the MSE in paper units; divide throttle by 60 first":
+            float(((raw[val_idx, 1] - raw[train_idx, 1].mean()) ** 2).mean()),
+        "that predicts the mean of the validation labels, which a model cannot know; use the training labels' mean":
+            float(((y[val_idx, 1] - y[val_idx, 1].mean()) ** 2).mean()),
+    }
+    for hint, wrong in mistakes.items():
+        if _close(v, wrong, 1e-3, 1e-6):
+            return not_yet(hint)
+    return not_yet(f"{v:g} is not it: the mean throttle / 60 of the (balanced) training frames, then its "
+                   "squared error on every validation frame, averaged")
 
 
 def head_parameters(in_features: int, hidden=(256, 64)) -> int:
@@ -144,34 +159,133 @@ def _until(history: list, target: float) -> list:
     return out
 
 
-def check_dropout_run(run_dir=None, dropout: float = 0.3, reference=None, preset=None) -> bool:
-    """Exercise 4: a finished PilotNet run in ``run_dir`` trained with ``dropout``; says how its
-    best validation loss compares with ``reference`` (default the preset's PilotNet)."""
-    run_dir = Path(run_dir) if run_dir is not None else _run_folder(preset) / "exercise-dropout"
+def _finished_pilotnet_run(run_dir: Path, preset, train_how: str):
+    """(info, epochs) of a finished PilotNet run with the preset's sizes, or the hint saying what is missing."""
+    from ..learn.train import TrainConfig
     hist = run_dir / "history.json"
     if not hist.is_file():
-        return not_yet(f"no run in {run_dir.name}/ yet (no history.json): train PilotNet there with "
-                                  f"model_config={{'dropout': {dropout}}}")
+        return f"no run in {run_dir.name}/ yet (no history.json): train PilotNet there {train_how}"
     h = json.loads(hist.read_text())
     info, epochs = h.get("info", {}), h.get("epochs", [])
     if info.get("model_kind") != "pilotnet":
-        return not_yet(f"this run trained {info.get('model_kind')!r}, not PilotNet")
+        return f"this run trained {info.get('model_kind')!r}, not PilotNet"
+    ran, want = info.get("train_config") or {}, TrainConfig.from_preset(preset)
+    differ = [k for k in ("preset", "epochs", "batch_size", "lr", "patience", "train_frames", "val_frames")
+              if ran.get(k) != getattr(want, k)]
+    if differ:
+        return (f"this run's {', '.join(differ)} differ from the {want.preset} preset's: train with "
+                "preset=preset and no size overrides, so it compares with the default PilotNet")
+    if not epochs or info.get("stopped") not in ("completed", "early_stopping"):
+        return (f"the run has {len(epochs)} of {want.epochs} epochs: let it finish "
+                "(train(..., resume=True) continues it)")
+    return info, epochs
+
+
+def _best_row(epochs: list) -> dict:
+    return min(epochs, key=lambda e: e["val_loss"])
+
+
+def _reference_rows(reference: Path):
+    path = reference / "history.json"
+    return json.loads(path.read_text())["epochs"] if path.is_file() else None
+
+
+def check_dropout_run(gap, run_dir=None, dropout: float = 0.3, reference=None, preset=None) -> bool:
+    """Exercise 4: a finished PilotNet run in ``run_dir`` trained with ``dropout`` and the preset's
+    settings, and ``gap``, the learner's reading of its history: training loss minus validation
+    loss at its best epoch. Says how the run compares with ``reference`` (default the preset's PilotNet)."""
+    run_dir = Path(run_dir) if run_dir is not None else _run_folder(preset) / "exercise-dropout"
+    run = _finished_pilotnet_run(run_dir, preset, f"with model_config={{'dropout': {dropout}}}")
+    if isinstance(run, str):
+        return not_yet(run)
+    info, epochs = run
     got = (info.get("model_config") or {}).get("dropout")
     if got is None or abs(float(got) - dropout) > 1e-9:
         return not_yet(f"this run's dropout is {got}; pass model_config={{'dropout': {dropout}}}")
-    want_epochs = (info.get("train_config") or {}).get("epochs")
-    if not epochs or (info.get("stopped") not in ("completed", "early_stopping")):
-        return not_yet(f"the run has {len(epochs)} of {want_epochs} epochs: let it finish "
-                                  "(train(..., resume=True) continues it)")
-    best = min(e["val_loss"] for e in epochs)
-    ref_dir = Path(reference) if reference is not None else run_dir.parent / "pilotnet"
-    ref = None
-    if (ref_dir / "history.json").is_file():
-        ref = min(e["val_loss"] for e in json.loads((ref_dir / "history.json").read_text())["epochs"])
-    gap = [e["train_loss"] - e["val_loss"] for e in epochs]
-    words = f"best validation loss {best:.4f}"
-    if ref is not None:
-        words += f" against {ref:.4f} without dropout ({'lower' if best < ref else 'not lower'})"
-    words += (f"; training loss minus validation loss {gap[-1]:+.4f} at the last epoch: dropout is on while "
-              "training, so it raises the training loss first")
-    return correct(words)
+    g = number(gap)
+    if g is None:
+        return not_yet("the run is right; now give one number from its history.json: train_loss - val_loss "
+                       "at the epoch with the lowest val_loss")
+    best = _best_row(epochs)
+    want = best["train_loss"] - best["val_loss"]
+    if not _close(g, want, 1e-3, 1e-5):
+        last = epochs[-1]["train_loss"] - epochs[-1]["val_loss"]
+        if _close(g, last, 1e-3, 1e-5) and epochs[-1] is not best:
+            return not_yet("that is the last epoch's; take the epoch with the lowest val_loss")
+        if _close(g, -want, 1e-3, 1e-5):
+            return not_yet("the sign: training loss minus validation loss")
+        return not_yet("read history.json's epochs: the row with the lowest val_loss, its train_loss - val_loss")
+    words = f"train - val {want:+.4f} at epoch {best['epoch']}, best validation loss {best['val_loss']:.4f}"
+    ref_rows = _reference_rows(Path(reference) if reference is not None else run_dir.parent / "pilotnet")
+    if ref_rows:
+        r = _best_row(ref_rows)
+        words += (f"; without dropout {r['train_loss'] - r['val_loss']:+.4f} and {r['val_loss']:.4f} "
+                  f"(validation {'lower' if best['val_loss'] < r['val_loss'] else 'not lower'} with dropout)")
+    return correct(words + ": dropout is on only while training, so it raises the training loss first; whether "
+                   "the validation loss gains is what the run measures")
+
+
+def steering_bias_of(checkpoint, ds, indices) -> float:
+    """Mean predicted minus mean labelled steering (paper units) of a checkpoint on frames ``indices``."""
+    from ..learn.checkpoint import load_model
+    from ..learn.diagnose import predict_frames
+    model, meta = load_model(checkpoint)
+    pred = predict_frames(model, meta, ds, indices)
+    return float((pred[:, 0] - ds.controls[np.asarray(indices), 0]).mean())
+
+
+def _no_flip_facts(run_dir: Path, data, preset, seed: int) -> dict:
+    from ..data.dataset import open_dataset
+    from ..learn.train import TrainConfig, prepare_indices
+    ds = open_dataset(data if data is not None else run_dir.parent / "data")
+    train_idx, val_idx, _ = prepare_indices(ds, TrainConfig.from_preset(preset, seed=seed))
+    return {"ds": ds, "val_idx": val_idx, "bias": steering_bias_of(run_dir / "best.pt", ds, val_idx),
+            "train_mean": float(ds.controls[train_idx, 0].mean()), "val_mean": float(ds.controls[val_idx, 0].mean())}
+
+
+def check_no_flip_run(predicted, measured, run_dir=None, data=None, reference=None, preset=None) -> bool:
+    """Exercise 6 (predict, then measure): PilotNet trained without the flip augmentation into
+    ``run_dir`` (default ``runs/<preset>/exercise-no-flip``) with the preset's settings. ``predicted``:
+    the learner's prediction, written first, of its steering bias on the validation frames (mean
+    predicted minus mean labelled steering, paper units); ``measured``: the bias computed from the
+    run's ``best.pt``, which must match the check's own computation."""
+    p = number(predicted)
+    if p is None:
+        return not_yet("write your prediction first: one number, the no-flip run's steering bias (paper units)")
+    run_dir = Path(run_dir) if run_dir is not None else _run_folder(preset) / "exercise-no-flip"
+    run = _finished_pilotnet_run(run_dir, preset, "with augment=Augmenter.for_view(VIEW, p_flip=0.0)")
+    if isinstance(run, str):
+        return not_yet(run)
+    from ..data.augment import Augmenter
+    info, epochs = run
+    aug, default = info.get("augmentations") or {}, Augmenter()
+    if aug.get("flip") != 0 or aug.get("dark") != default.p_darken or aug.get("shift") or aug.get("shadow"):
+        return not_yet(f"this run's augmentations are {aug}: switch off the flip only (p_flip=0.0), keep the "
+                       "default darkening")
+    m = number(measured)
+    if m is None:
+        return not_yet("now measure: load_model(run/'best.pt'), predict_frames(...) on val_idx, then the mean of "
+                       "predicted minus labelled steering")
+    try:
+        facts = _no_flip_facts(run_dir, data, preset, int((info.get("train_config") or {}).get("seed", 0)))
+    except Exception as exc:          # noqa: BLE001 (a check reports, it never raises)
+        return not_yet(f"cannot recompute the bias ({type(exc).__name__}: {exc}); pass data=DATA")
+    if not _close(m, facts["bias"], 0.01, 0.05):
+        if _close(m, -facts["bias"], 0.01, 0.05):
+            return not_yet("the sign: predicted minus labelled")
+        return not_yet("that is not this run's bias on the validation frames of section 4: mean of "
+                       "pred[:, 0] - ds.controls[val_idx, 0], in paper units (out of 100)")
+    words = (f"the run steers {facts['bias']:+.1f} off the labels on average (you predicted {p:+.1f}); its "
+             f"training frames' mean steering is {facts['train_mean']:+.1f}, the validation frames' "
+             f"{facts['val_mean']:+.1f}")
+    ref = Path(reference) if reference is not None else run_dir.parent / "pilotnet"
+    if (ref / "best.pt").is_file():
+        ref_bias = steering_bias_of(ref / "best.pt", facts["ds"], facts["val_idx"])
+        ref_rows = _reference_rows(ref)
+        words += f"; the default PilotNet (flips on) {ref_bias:+.1f}"
+        if ref_rows:
+            words += (f", best validation loss {_best_row(epochs)['val_loss']:.4f} without flips against "
+                      f"{_best_row(ref_rows)['val_loss']:.4f} with them")
+    return correct(words + ". Without flips nothing evens out the recording's lean, so the model may keep it: "
+                   "on validation drives of the same course that can even help; on a road curving the other "
+                   "way it would not")

@@ -25,7 +25,8 @@ def display_name(name: str, pretrained: bool | None = True) -> str:
 
 def plot_loss_curves(histories: dict, baseline: float | None = None, labels: dict | None = None, axes=None):
     """Training and validation loss per epoch, every model on the same axes (the paper's Fig. 8).
-    ``histories``: name -> history rows; ``baseline``: the "predict the mean" validation loss."""
+    ``histories``: name -> history rows; ``baseline``: the "predict the mean" validation loss.
+    Each model's best validation epoch is ringed; the legend sits outside the axes."""
     plt = pyplot()
     if axes is None:
         fig, axes = plt.subplots(1, 2, figsize=(11, 3.4), sharey=True)
@@ -35,28 +36,37 @@ def plot_loss_curves(histories: dict, baseline: float | None = None, labels: dic
         label, colour = labels.get(name, display_name(name)), COLOURS.get(name)
         axes[0].plot(ep, [r["train_loss"] for r in rows], "o-", color=colour, label=label)
         axes[1].plot(ep, [r["val_loss"] for r in rows], "s-", color=colour, label=label)
+        if rows:
+            best = min(rows, key=lambda r: r["val_loss"])
+            axes[1].plot(best["epoch"], best["val_loss"], "o", ms=12, mfc="none", color=colour)
     from matplotlib.ticker import MaxNLocator
-    for ax, title in zip(axes, ("training loss", "validation loss")):
+    for ax, title in zip(axes, ("training loss", "validation loss (ringed: the best epoch)")):
         if baseline is not None:
             ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
-        ax.set(title=title, xlabel="epoch", ylabel="MSE (normalised)")
+        ax.set(title=title, xlabel="epoch", ylabel="MSE of [steering/100, throttle/60] (unitless)")
+        ax.yaxis.set_tick_params(labelleft=True)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.legend(fontsize=8)
+    axes[-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     axes[0].figure.tight_layout()
     return axes[0].figure
 
 
-def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labels: dict | None = None, ax=None):
-    """Validation loss against wall-clock seconds, a transfer model's feature pass included."""
+def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labels: dict | None = None, ax=None,
+                      baseline: float | None = None):
+    """Validation loss against wall-clock seconds, a transfer model's feature pass included
+    (its curve starts where the pass ends); ``baseline``: the "predict the mean" line."""
     plt = pyplot()
     if ax is None:
-        _, ax = plt.subplots(figsize=(5.5, 3.4))
+        _, ax = plt.subplots(figsize=(7.5, 3.4))
     labels, feature_seconds = labels or {}, feature_seconds or {}
     for name, rows in histories.items():
         t = feature_seconds.get(name, 0.0) + np.cumsum([r["train_seconds"] + r["val_seconds"] for r in rows])
         ax.plot(t, [r["val_loss"] for r in rows], "o-", color=COLOURS.get(name), label=labels.get(name, display_name(name)))
-    ax.set(title="validation loss against time", xlabel="seconds (transfer: incl. the feature pass)", ylabel="MSE")
-    ax.legend(fontsize=8)
+    if baseline is not None:
+        ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
+    ax.set(title="validation loss against time", xlabel="wall-clock seconds (transfer: after its feature pass)",
+           ylabel="validation MSE (unitless)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     ax.figure.tight_layout()
     return ax.figure
 
@@ -170,16 +180,25 @@ def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None)
     return axes[0].figure
 
 
-def plot_learning_curve(curve: dict, ax=None, labels: dict | None = None):
+def plot_learning_curve(curve: dict, ax=None, labels: dict | None = None, baseline: float | None = None):
     """Validation loss against the number of training frames, one line per model (``curve``:
-    name -> [(frames, val_loss, ...), ...], what :func:`~e2e_course.learn.learning_curve.learning_curve` returns)."""
+    name -> [(frames, val_loss, ...), ...], what :func:`~e2e_course.learn.learning_curve.learning_curve`
+    returns), on a log axis ticked at the sizes trained; ``baseline``: the "predict the mean" line."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
     plt = pyplot()
     if ax is None:
-        _, ax = plt.subplots(figsize=(5.5, 3.4))
+        _, ax = plt.subplots(figsize=(7.5, 3.4))
+    sizes = sorted({int(p[0]) for points in curve.values() for p in points})
     for name, points in curve.items():
         n, loss = [p[0] for p in points], [p[1] for p in points]
         ax.plot(n, loss, "o-", color=COLOURS.get(name), label=(labels or {}).get(name, display_name(name)))
-    ax.set(xscale="log", xlabel="training frames", ylabel="best validation MSE", title="learning curve")
-    ax.legend(fontsize=8)
+    if baseline is not None:
+        ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
+    ax.set(xscale="log", xlabel="training frames (log scale)", ylabel="best validation MSE (unitless)",
+           title="learning curve")
+    ax.xaxis.set_major_locator(FixedLocator(sizes))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     ax.figure.tight_layout()
     return ax.figure
