@@ -40,12 +40,15 @@ def plot_loss_curves(histories: dict, baseline: float | None = None, labels: dic
             best = min(rows, key=lambda r: r["val_loss"])
             axes[1].plot(best["epoch"], best["val_loss"], "o", ms=12, mfc="none", color=colour)
     from matplotlib.ticker import MaxNLocator
+    epochs = sorted({r["epoch"] for rows in histories.values() for r in rows})
     for ax, title in zip(axes, ("training loss", "validation loss (ringed: the best epoch)")):
         if baseline is not None:
             ax.axhline(baseline, color="k", ls=":", lw=1, label="predict the mean")
         ax.set(title=title, xlabel="epoch", ylabel="MSE of [steering/100, throttle/60] (unitless)")
         ax.yaxis.set_tick_params(labelleft=True)
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True, nbins=min(max(len(epochs), 1), 10)))
+        if len(epochs) == 1:
+            ax.set_xticks(epochs)
     axes[-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     axes[0].figure.tight_layout()
     return axes[0].figure
