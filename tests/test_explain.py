@@ -15,6 +15,7 @@ from e2e_course.explain.methods import (
     format_class_shares,
     grad_cam,
     gradcam_layer,
+    map_grid,
     input_sensitivity,
     occlusion,
     overlay,
@@ -155,7 +156,10 @@ def test_pilotnet_all_methods_shapes_and_range():
     assert r.layers == ["conv.1", "conv.3", "conv.5", "conv.7", "conv.9"]
     assert [m.shape[1:] for m in r.maps] == [(31, 98), (14, 47), (5, 22), (3, 20), (1, 18)]
     assert [m.shape for m in r.masks] == [m.shape for m in r.maps]
-    assert gradcam_layer(model, x) is model.conv[9]
+    assert gradcam_layer(model, x) is model.conv[5]          # 5x22: the deepest map at least MIN_MAP_ROWS tall
+    assert gradcam_layer(model, x, min_rows=1) is model.conv[9]
+    assert map_grid(model, x, "gradcam") == (5, 22) and map_grid(model, x, "gradcam", layers=["conv.9"]) == (1, 18)
+    assert map_grid(model, x, "occlusion") == (10, 19) and map_grid(model, x, "vbp") == (31, 98)
     for method in METHODS:
         check_maps(saliency(model, x, method), 2)
 
@@ -182,7 +186,8 @@ def test_vgg19_conv_stack_vbp_and_gradcam(vgg):
     check_maps(r.saliency, 1)
     assert len(r.layers) == 16 and r.layers[0] == "features.1" and r.layers[-1] == "features.35"
     assert [m.shape[1:] for m in r.maps][::4] == [(66, 200), (16, 50), (8, 25), (4, 12)]
-    assert gradcam_layer(vgg, x) is vgg.features[35]         # the last ReLU, 4x12, before the last pool
+    assert gradcam_layer(vgg, x) is vgg.features[26]         # the last ReLU at 8x25 (the 4x12 maps are too short)
+    assert gradcam_layer(vgg, x, min_rows=4) is vgg.features[35]
     check_maps(grad_cam(vgg, x, output=1), 1)
     assert [m.training for m in vgg.modules()] == flags   # each module's mode as it was
 

@@ -12,7 +12,7 @@ from e2e_course.data.preprocess import default_config
 
 PNG = b"\x89PNG\r\n\x1a\n"
 JSON_KEYS = {"checkpoint", "model_kind", "method", "output", "source", "view", "frames", "randomization",
-             "class_shares", "seconds"}
+             "class_shares", "class_shares_meaningful", "method_choice", "map_grid", "layer", "checks_tried", "seconds"}
 
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -47,11 +47,28 @@ def test_explain_on_a_dataset_writes_overlays_summary_and_json(ckpt, tmp_path, c
     assert main(["explain", "--checkpoint", str(ckpt), "--data", "datasets/sample", "--out", str(out),
                  "--frames", "3"]) == 0
     summary = written(out, 3)
-    assert summary["method"] == "vbp" and summary["class_shares"] is None and summary["view"] == "dashcam"
+    assert summary["class_shares"] is None and summary["view"] == "dashcam"
+    # the default: the first of Grad-CAM, occlusion whose randomisation check passes, and it says so
+    tried = list(summary["checks_tried"])
+    assert tried in (["gradcam"], ["gradcam", "occlusion"]) and summary["method"] == tried[-1]
+    assert summary["randomization"]["passed"] == ("chosen by default" in summary["method_choice"])
+    if summary["method"] == "gradcam":
+        assert summary["layer"] == "conv.5" and summary["map_grid"] == [5, 22]
     assert {f["strategy"] for f in summary["frames"]} == {"lane_center", "recovery", "braking"}   # one of each
     assert all(len(f["predicted"]) == 2 and len(f["label"]) == 2 for f in summary["frames"])
     with Image.open(out / "overlay-00.png") as im:
         assert im.size == (400, 176)                                  # the whole frame, twice its size
+    printed = capsys.readouterr().out
+    assert f"sanity check: {summary['method']}" in printed and f"method: {summary['method_choice']}" in printed
+
+
+def test_explain_with_vbp_says_it_was_asked(ckpt, tmp_path, capsys):
+    out = tmp_path / "ex"
+    assert main(["explain", "--checkpoint", str(ckpt), "--data", "datasets/sample", "--out", str(out),
+                 "--frames", "2", "--method", "vbp"]) == 0
+    summary = written(out, 2)
+    assert summary["method"] == "vbp" and list(summary["checks_tried"]) == ["vbp"] and summary["layer"] is None
+    assert summary["method_choice"] == "VisualBackProp (31x98 map), as asked"
     assert "sanity check: vbp" in capsys.readouterr().out
 
 
@@ -67,6 +84,7 @@ def test_explain_with_a_seed_drives_the_expert_and_shares_the_saliency_by_class(
     assert set(classes) == {"marking", "road", "vehicle", "sky", "grass", "shoulder"}
     assert sum(c["pixels"] for c in classes.values()) == pytest.approx(1.0)
     assert summary["output"] == "throttle" and summary["source"] == "expert drive from seed 0"
+    assert summary["class_shares_meaningful"] is True and shares["all"]["map_grid"] == [5, 22]
     assert "most salient classes" in capsys.readouterr().out or shares["all"]["empty_maps"] == 3
 
 
@@ -81,7 +99,7 @@ def test_explain_refuses_a_dataset_of_another_view_naming_both(tmp_path, capsys)
 
 
 def test_explain_unknown_method_or_output_is_one_line(ckpt, tmp_path, capsys):
-    cases = {"--method": ("lime", "--method 'lime' unknown; expected one of vbp, gradcam, occlusion"),
+    cases = {"--method": ("lime", "--method 'lime' unknown; expected auto or one of vbp, gradcam, occlusion"),
              "--output": ("brake", "--output 'brake' unknown; expected one of steering, throttle")}
     for option, (value, expected) in cases.items():
         assert main(["explain", "--checkpoint", str(ckpt), "--data", "datasets/sample", "--out",

@@ -32,12 +32,16 @@ from ..presets import get_preset
 from ..sim.dashcam import CLASSES, SKY
 from .methods import (
     METHODS,
+    MIN_MAP_ROWS,
     OUTPUTS,
     ExplainError,
+    RandomizationCheck,
     conv_stack,
     crop_class_map,
     gradcam_layer,
+    map_grid,
     overlay,
+    randomization_check,
     saliency,
     saliency_by_class,
 )
@@ -48,6 +52,9 @@ GROUPS = ("lane_center", "recovery", "braking")
 GROUP_LABELS = {"lane_center": "lane keeping", "recovery": "recovery", "braking": "braking", "all": "all frames"}
 # The scene classes the question "where does it look" is about (the bonnet is off by default).
 SHARE_CLASSES = ("marking", "road", "vehicle", "sky", "grass", "shoulder")
+# `e2e-course explain`'s default ("auto"): the first of these whose randomisation check passes on
+# the model at hand. VisualBackProp is left out: on the course's models it fails that check.
+AUTO_ORDER = ("gradcam", "occlusion")
 OUTSIDE_DIM = 0.45           # brightness of the frame outside the crop in an overlay: the model never sees it
 
 
@@ -303,6 +310,20 @@ class Explainer:
         self._layer = self._layer or gradcam_layer(self.model, x[:1])
         return [self._layer]
 
+    def map_grid(self, x, method: str | None = None) -> tuple[int, int]:
+        """(rows, columns) that ``method``'s map resolves (:func:`explain.map_grid`)."""
+        method = method or self.method
+        return map_grid(self.model, x, method, layers=self.layers_for(method, x))
+
+    def layer_name(self, x, method: str | None = None) -> str | None:
+        """The dotted name of the layer Grad-CAM reads (None for the other methods)."""
+        layers = self.layers_for(method or self.method, x)
+        return None if layers is None else next(n for n, m in self.model.named_modules() if m is layers[0])
+
+    def with_method(self, method: str) -> Explainer:
+        """The same model, pre-processing and threads, explained by ``method``."""
+        return Explainer(self.model, self.config, method, self.output, self.name, self.threads, self.batch)
+
     def maps_of_inputs(self, x, method: str | None = None) -> np.ndarray:
         """(N, 66, 200) maps of pre-processed inputs ``x`` (:meth:`inputs`), ``batch`` at a time."""
         method = method or self.method
@@ -344,11 +365,19 @@ class Shares:
 
     ``groups``: ``{"all" | strategy: {class: ClassShare}}``; ``frames``: frames per group;
     ``empty``: frames per group whose map is all zero (they carry no saliency, so the saliency
-    shares of a group sum to 1 unless all its maps are empty, when they are all 0).
+    shares of a group sum to 1 unless all its maps are empty, when they are all 0). ``grid``: the
+    (rows, columns) the map resolves, when known; fewer than ``MIN_MAP_ROWS`` rows and the shares
+    are not meaningful (a map of one row cannot tell the sky from the road).
     """
     groups: dict
     frames: dict
     empty: dict
+    grid: tuple | None = None
+
+    @property
+    def meaningful(self) -> bool:
+        """False when the map is too coarse (fewer than ``MIN_MAP_ROWS`` rows) to be read by class."""
+        return self.grid is None or self.grid[0] >= MIN_MAP_ROWS
 
     def __getitem__(self, group: str) -> dict:
         return self.groups[group]
@@ -360,24 +389,28 @@ class Shares:
                    for g, by_class in self.groups.items())
 
     def to_json(self, classes=None) -> dict:
-        """``{group: {"frames", "empty_maps", "classes": {class: {"saliency", "pixels", "enrichment"}}}}``."""
-        return {g: {"frames": self.frames[g], "empty_maps": self.empty[g],
+        """``{group: {"frames", "empty_maps", "map_grid", "meaningful", "classes": {class: {"saliency",
+        "pixels", "enrichment"}}}}``."""
+        grid = list(self.grid) if self.grid is not None else None
+        return {g: {"frames": self.frames[g], "empty_maps": self.empty[g], "map_grid": grid, "meaningful": self.meaningful,
                     "classes": {name: {"saliency": s.saliency, "pixels": s.pixels, "enrichment": s.enrichment}
                                 for name, s in by_class.items() if classes is None or name in classes}}
                 for g, by_class in self.groups.items()}
 
 
-def class_shares(maps, class_maps, strategies=None) -> Shares:
+def class_shares(maps, class_maps, strategies=None, grid=None) -> Shares:
     """:func:`explain.saliency_by_class` over all frames and over each strategy present
     (lane keeping, recovery, braking); ``class_maps`` already at the maps' size
-    (:meth:`Explainer.class_maps`)."""
+    (:meth:`Explainer.class_maps`); ``grid``: the (rows, columns) the maps resolve
+    (:meth:`Explainer.map_grid`), which flags a map too coarse to read by class."""
     maps, class_maps = np.asarray(maps), np.asarray(class_maps)
     strategies = np.full(len(maps), "all") if strategies is None else np.asarray(strategies)
     empty = maps.reshape(len(maps), -1).max(axis=1) <= 0
     keeps = {"all": np.ones(len(maps), bool)}
     keeps.update({g: strategies == g for g in GROUPS if (strategies == g).any()})
     return Shares({g: saliency_by_class(maps[k], class_maps[k], CLASSES) for g, k in keeps.items()},
-                  {g: int(k.sum()) for g, k in keeps.items()}, {g: int((k & empty).sum()) for g, k in keeps.items()})
+                  {g: int(k.sum()) for g, k in keeps.items()}, {g: int((k & empty).sum()) for g, k in keeps.items()},
+                  None if grid is None else tuple(int(v) for v in grid))
 
 
 def where_it_looks(explainers_by_model: dict, frames: FrameSet, methods=METHODS) -> dict:
@@ -389,23 +422,54 @@ def where_it_looks(explainers_by_model: dict, frames: FrameSet, methods=METHODS)
     for name, ex in explainers_by_model.items():
         cropped = ex.class_maps(frames.class_maps)
         x = ex.inputs(frames.frames)
-        out[name] = {m: class_shares(ex.maps_of_inputs(x, check_method(m, "method")), cropped, frames.strategies)
+        out[name] = {m: class_shares(ex.maps_of_inputs(x, check_method(m, "method")), cropped, frames.strategies,
+                                     ex.map_grid(x, m))
                      for m in methods}
     return out
 
 
 def format_shares(results: dict, classes=SHARE_CLASSES) -> str:
     """The saliency-by-class table as text: per model, method and strategy, each class as
-    "saliency share / pixel share" in percent (notebook 06, ``e2e-course explain``)."""
-    head = f"{'model':19} {'method':15} {'frames':13} {'n (empty)':>9}" + "".join(f"{c:>13}" for c in classes)
+    "saliency share / pixel share" in percent (notebook 06, ``e2e-course explain``); a map too
+    coarse to read by class (:attr:`Shares.meaningful`) is listed with its size and no shares."""
+    head = f"{'model':19} {'method':15} {'map':>6} {'frames':13} {'n (empty)':>9}" + "".join(f"{c:>13}" for c in classes)
     lines = [head, "-" * len(head)]
     for model, by_method in results.items():
         for method, shares in by_method.items():
+            grid = "x".join(map(str, shares.grid)) if shares.grid else "-"
             for g, by_class in shares.groups.items():
-                cells = "".join(f"{100 * by_class[c].saliency:6.0f} /{100 * by_class[c].pixels:3.0f}%" for c in classes)
-                lines.append(f"{DISPLAY_NAMES.get(model, model):19} {METHOD_LABELS[method]:15} "
+                cells = "".join(f"{100 * by_class[c].saliency:6.0f} /{100 * by_class[c].pixels:3.0f}%" for c in classes) \
+                    if shares.meaningful else f"   not meaningful: fewer than {MIN_MAP_ROWS} rows"
+                lines.append(f"{DISPLAY_NAMES.get(model, model):19} {METHOD_LABELS[method]:15} {grid:>6} "
                              f"{GROUP_LABELS.get(g, g):13} {f'{shares.frames[g]} ({shares.empty[g]})':>9}{cells}")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class MethodChoice:
+    """The method ``e2e-course explain`` picked by default, and the checks that picked it (notebook 06)."""
+    method: str
+    checks: dict           # method -> RandomizationCheck, in the order tried
+
+    @property
+    def check(self) -> RandomizationCheck:
+        return self.checks[self.method]
+
+    @property
+    def passed(self) -> bool:
+        return self.check.passed
+
+
+def choose_method(explainer: Explainer, x, order=AUTO_ORDER) -> MethodChoice:
+    """The first method of ``order`` whose randomisation check passes on ``explainer``'s model and
+    the inputs ``x``; if none passes, the last one tried (its check says it failed)."""
+    checks = {}
+    for method in order:
+        checks[method] = randomization_check(explainer.model, x, method, explainer.output,
+                                             layers=explainer.layers_for(method, x))
+        if checks[method].passed:
+            break
+    return MethodChoice(method, checks)
 
 
 def plot_class_shares(shares: Shares, title: str = "", classes=SHARE_CLASSES, ax=None):
@@ -423,8 +487,11 @@ def plot_class_shares(shares: Shares, title: str = "", classes=SHARE_CLASSES, ax
         ax.bar(x + k * width, [100 * shares[g][c].saliency for c in classes], width, color=colours.get(g),
                label=f"saliency, {GROUP_LABELS[g]}")
     ax.set_xticks(x + width * len(groups) / 2, classes)
-    ax.set(ylabel="% of the total", title=title or "share of saliency against share of pixels")
-    ax.legend(fontsize=7)
+    title = title or "share of saliency against share of pixels"
+    if not shares.meaningful:
+        title += f" (a {shares.grid[0]}x{shares.grid[1]} map: not meaningful)"
+    ax.set(xlabel="scene class", ylabel="% of the total", title=title)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     return ax.figure
 
 

@@ -6,7 +6,8 @@ numpy float32 arrays (N, H, W) at the model input size (66x200 for the course mo
 
 * VisualBackProp (Bojarski et al., arXiv 1611.05418 and 1704.07911), written out here step by
   step (:func:`visual_backprop` also returns the intermediate maps);
-* Grad-CAM (Selvaraju et al. 2017) on the deepest conv activation, via captum's LayerGradCam;
+* Grad-CAM (Selvaraju et al. 2017) on the deepest conv activation at least :data:`MIN_MAP_ROWS`
+  rows tall (PilotNet's last one is a single row of 18), via captum's LayerGradCam;
 * occlusion sensitivity (Zeiler & Fergus 2014), model-agnostic, via captum's Occlusion.
 
 Grad-CAM and occlusion use captum (BSD-3, Meta), PyTorch's own attribution library, which
@@ -48,6 +49,9 @@ OCCLUSION_BATCH = 64             # occluded inputs per forward pass
 # A map whose pixel ranking keeps a Spearman correlation of 0.5 or more with the map of the same
 # model re-initialised shows more of the input than of what the model learned.
 RANDOMIZATION_THRESHOLD = 0.5
+# The scene lies in horizontal bands (sky, far road, near road, bonnet edge): a map with fewer rows
+# than this cannot tell them apart, so its share of saliency per class is not meaningful.
+MIN_MAP_ROWS = 5
 
 _DECONV_TYPES = (nn.Conv2d, nn.MaxPool2d, nn.AvgPool2d)
 
@@ -363,15 +367,47 @@ def visual_backprop(model: nn.Module, x, layers=None) -> VBPResult:
 
 # ---------------------------------------------------------------- Grad-CAM and occlusion (captum)
 
-def gradcam_layer(model: nn.Module, x, layers=None) -> nn.Module:
+def gradcam_layer(model: nn.Module, x, layers=None, min_rows: int = MIN_MAP_ROWS) -> nn.Module:
     """The layer Grad-CAM reads: the last of ``layers``, else the deepest layer that
-    :func:`visual_backprop` uses, found by running ``x[:1]`` once (notebook 06)."""
+    :func:`visual_backprop` uses whose map is at least ``min_rows`` rows tall (else the tallest),
+    found by running ``x[:1]`` once (notebook 06)."""
     if layers is not None:
         return _resolve_layers(model, layers)[-1]
     x = _prepare_input(model, x)[:1]
     with _inference_mode(model):
         events, points = _trace(model, x, layers=None)
-    return events[points[-1]].module
+    tall = [i for i in points if events[i].out_hw[0] >= min_rows]
+    return events[tall[-1] if tall else points[0]].module
+
+
+def map_grid(model: nn.Module, x, method: str, layers=None, window=OCCLUSION_WINDOW,
+             stride=OCCLUSION_STRIDE) -> tuple[int, int]:
+    """(rows, columns) of what a map of ``method`` can resolve on input ``x`` (notebook 06): Grad-CAM
+    its layer's map (scaled up afterwards), occlusion its window positions, VisualBackProp its
+    shallowest layer's map. Fewer than :data:`MIN_MAP_ROWS` rows: too coarse to read by class."""
+    x = _prepare_input(model, x)[:1]
+    h, w = x.shape[-2:]
+    if method == "occlusion":
+        wh, ww = min(int(window[0]), h), min(int(window[1]), w)
+        return (h - wh) // int(stride[0]) + 1, (w - ww) // int(stride[1]) + 1
+    if method == "gradcam":
+        return _layer_output_hw(model, x, gradcam_layer(model, x, layers))
+    if method != "vbp":
+        raise ExplainError(f"unknown saliency method {method!r}; expected one of {', '.join(METHODS)}")
+    with _inference_mode(model):
+        events, points = _trace(model, x, layers)
+    return tuple(events[points[0]].out_hw)
+
+
+def _layer_output_hw(model: nn.Module, x: torch.Tensor, layer: nn.Module) -> tuple[int, int]:
+    seen = []
+    handle = layer.register_forward_hook(lambda module, inputs, output: seen.append(tuple(output.shape[-2:])))
+    try:
+        with _inference_mode(model), torch.no_grad():
+            model(x)
+    finally:
+        handle.remove()
+    return seen[-1]
 
 
 def _explained_output(model: nn.Module, output: int, sign: str):
@@ -384,7 +420,8 @@ def _explained_output(model: nn.Module, output: int, sign: str):
 
 
 def grad_cam(model: nn.Module, x, output: int = 0, sign: str = "abs", layers=None) -> np.ndarray:
-    """Grad-CAM of one output on the deepest conv activation, bilinear to the input size (notebook 06).
+    """Grad-CAM of one output on a conv activation (:func:`gradcam_layer`: the deepest one at least
+    :data:`MIN_MAP_ROWS` rows tall), bilinear to the input size (notebook 06).
 
     The outputs are regressions, so ``sign`` says what is explained: ``"abs"`` (default) the
     output's magnitude, i.e. "steer more to the side it steers" (for steering near 0 that side
