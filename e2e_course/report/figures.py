@@ -1,7 +1,7 @@
 """The course's figures, one helper each, shared by the notebooks and the pipeline's report.
 
 Loss curves (the paper's Fig. 8), time to failure and autonomy per benchmark level with 95 %
-intervals (its Fig. 9), closed-loop traces with the real failure thresholds, Fig. 9 over data
+intervals, closed-loop traces with the real failure thresholds, Fig. 9 over data
 iterations, the steering-bias diagnostic and learning curves. Models are named the way tables
 name them: "VGG-19 (random filters)" when its backbone had no ImageNet weights.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..evaluation.stats import intervals_of
+from ..evaluation.stats import bootstrap_interval, intervals_of
 from ..learn.models import DISPLAY_NAMES
 from ..plotting import pyplot
 
@@ -61,30 +61,50 @@ def plot_loss_vs_time(histories: dict, feature_seconds: dict | None = None, labe
     return ax.figure
 
 
+def failures_per_hour(metrics: dict, name: str = "result"):
+    """Failures per simulated hour of one driver on one level, with its 95 % bootstrap interval over
+    episodes (the mean of each episode's rate: the pooled rate, as every episode lasts the same).
+    Autonomy is ``100 - rate / 6``: 98 % is 12 failures an hour, 100 % none."""
+    rows = metrics["per_episode"]
+    rates = [3600.0 * r["failures"] / r["duration_s"] if r["duration_s"] > 0 else 0.0 for r in rows]
+    return bootstrap_interval(rates, "mean", unit="/h")
+
+
+def _bars(ax, levels: list, k: int, width: float, ivs: list, style: dict) -> None:
+    est = np.array([i.estimate for i in ivs])
+    err = np.array([[i.estimate - i.low for i in ivs], [i.high - i.estimate for i in ivs]]).clip(min=0)
+    ax.bar(np.arange(len(levels)) + k * width, est, width, yerr=err, capsize=2, **style)
+
+
 def plot_suite(suite: dict, labels: dict | None = None, axes=None):
-    """Median time to failure and autonomy per level and driver, with the 95 % bootstrap intervals
-    the results state."""
+    """Median time to failure and failures per simulated hour per level and driver, with the 95 %
+    bootstrap intervals the results state (notebook 04, the pipeline's report). Failures per hour,
+    on a symmetric-log axis, keep apart what an autonomy axis of 0-100 % squeezes together:
+    98 % autonomy is 12 failures an hour, 100 % none, 0 % 600 or more."""
     plt = pyplot()
     levels = list(suite["levels"])
     drivers = list(next(iter(suite["levels"].values()))["drivers"])
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(max(9, 1.6 * len(levels) * 2), 3.6))
+        fig, axes = plt.subplots(1, 2, figsize=(max(9.5, 1.5 * len(levels) * 2 + 2), 3.8), layout="constrained")
     width, labels = 0.8 / max(len(drivers), 1), labels or {}
     for k, name in enumerate(drivers):
-        for ax, key in zip(axes, ("median_time_to_failure_s", "autonomy_percent")):
-            ivs = [intervals_of(suite["levels"][lv]["drivers"][name], f"{lv}/{name}")[key] for lv in levels]
-            est = np.array([i.estimate for i in ivs])
-            err = np.array([[i.estimate - i.low for i in ivs], [i.high - i.estimate for i in ivs]])
-            ax.bar(np.arange(len(levels)) + k * width, est, width, yerr=err, capsize=2, color=COLOURS.get(name),
-                   label=labels.get(name, display_name(name)))
+        style = dict(color=COLOURS.get(name), label=labels.get(name, display_name(name)))
+        runs = [suite["levels"][lv]["drivers"][name] for lv in levels]
+        _bars(axes[0], levels, k, width,
+              [intervals_of(m, f"{lv}/{name}")["median_time_to_failure_s"] for lv, m in zip(levels, runs)], style)
+        _bars(axes[1], levels, k, width, [failures_per_hour(m, f"{lv}/{name}") for lv, m in zip(levels, runs)], style)
     duration = next(iter(suite["levels"].values()))["settings"]["duration_s"]
     axes[0].axhline(duration, color="k", lw=0.8, ls=":")
-    for ax, title in zip(axes, ("median time to first failure (s)", "autonomy (%)")):
+    axes[0].set(title=f"median time to first failure (dotted: the {duration:g} s episode)",
+                ylabel="time to first failure (s)")
+    axes[1].set_yscale("symlog", linthresh=10)
+    axes[1].set_ylim(bottom=0)
+    axes[1].set(title="failures per simulated hour (autonomy = 100 - rate / 6)",
+                ylabel="failures per hour (symlog)")
+    for ax in axes:
         ax.set_xticks(np.arange(len(levels)) + 0.4 - width / 2, levels)
-        ax.set(title=title + ", 95 % intervals")
-    axes[1].set_ylim(0, 105)
-    axes[0].legend(fontsize=7, ncol=2)
-    axes[0].figure.tight_layout()
+        ax.set_xlabel("benchmark level (bars: 95 % intervals)")
+    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=8)
     return axes[0].figure
 
 
@@ -100,7 +120,7 @@ def plot_traces(traces: dict, lanes: int = 4, width: float = 4.0, labels: dict |
     failure thresholds of the lane each driver was in (red dotted)."""
     plt = pyplot()
     if axes is None:
-        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(10, 6), sharex=True, layout="constrained")
     labels = labels or {}
     for name, t in traces.items():
         c = COLOURS.get(name)
@@ -117,18 +137,18 @@ def plot_traces(traces: dict, lanes: int = 4, width: float = 4.0, labels: dict |
                 title=f"closed-loop traces (red: the failure rule in lane {', '.join(map(str, lanes_seen))})")
     axes[1].set(ylabel="steering (-100..100)")
     axes[2].set(ylabel="throttle (-60..60)", xlabel="time (s)")
-    axes[0].legend(fontsize=8, ncol=4)
-    axes[0].figure.tight_layout()
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     return axes[0].figure
 
 
-def plot_iterations(rounds: dict, axes=None):
+def plot_iterations(rounds: dict, axes=None, levels: str = "", episode_s: float | None = None):
     """The paper's Fig. 9 over data iterations: for each way (mix re-tuning, DAgger) and model, mean
-    time to failure and autonomy per round with 95 % intervals. ``rounds``: (way, model) -> list
-    of per-round ``{"ttf": Interval, "autonomy": Interval}``."""
+    time to failure and autonomy per round with 95 % intervals, the episodes of every level in
+    ``levels`` pooled (notebook 04). ``rounds``: (way, model) -> list of per-round ``{"ttf": Interval,
+    "autonomy": Interval}``; ``episode_s``: the episode length, which caps the time to failure."""
     plt = pyplot()
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+        fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), layout="constrained")
     for (way, model), series in rounds.items():
         x = np.arange(len(series))
         style = "-" if way == "mix" else "--"
@@ -137,12 +157,17 @@ def plot_iterations(rounds: dict, axes=None):
             lo, hi = np.array([r[key].low for r in series]), np.array([r[key].high for r in series])
             ax.plot(x, est, "o" + style, color=COLOURS.get(model), label=f"{display_name(model)}, {way}")
             ax.fill_between(x, lo, hi, color=COLOURS.get(model), alpha=0.12)
-    axes[0].set(title="mean time to first failure (s)", xlabel="round")
-    axes[1].set(title="autonomy (%)", xlabel="round", ylim=(0, 105))
+    cap = f" (at most the {episode_s:g} s episode)" if episode_s else ""
+    if episode_s:
+        axes[0].axhline(episode_s, color="k", lw=0.8, ls=":")
+    axes[0].set(title="mean time to first failure" + cap, xlabel="round", ylabel="time to first failure (s)")
+    axes[1].set(title="autonomy", xlabel="round", ylabel="autonomy (%)", ylim=(0, 105))
     for ax in axes:
         ax.set_xticks(range(max(len(s) for s in rounds.values())))
-    axes[0].legend(fontsize=7)
-    axes[0].figure.tight_layout()
+    if levels:
+        axes[0].figure.suptitle(f"Fig. 9 over data iterations: episodes of {', '.join(str(levels).split(','))} "
+                                "pooled per round; 95 % intervals", fontsize=10)
+    axes[-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
     return axes[0].figure
 
 
@@ -150,7 +175,8 @@ def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None)
     """Predicted against labelled steering on held-out frames, and the means on straight stretches."""
     plt = pyplot()
     if axes is None:
-        fig, axes = plt.subplots(1, len(diagnostics), figsize=(4.6 * len(diagnostics), 3.2), squeeze=False)
+        fig, axes = plt.subplots(1, len(diagnostics), figsize=(4.8 * len(diagnostics), 3.4), squeeze=False,
+                                 layout="constrained")
         axes = axes[0]
     bins = np.linspace(-60, 60, 41)
     for ax, (name, d) in zip(axes, diagnostics.items()):
@@ -164,9 +190,8 @@ def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None)
         else:          # no straight stretch among these frames: the means over all of them
             title = (f"{name_}: all frames {np.mean(d['predicted_steering']):+.1f} "
                      f"vs {np.mean(d['label_steering']):+.1f} (no straight stretch)")
-        ax.set(title=title, xlabel="steering (paper units)")
-        ax.legend(fontsize=7)
-    axes[0].figure.tight_layout()
+        ax.set(title=title, xlabel="steering (paper units, -100..100)", ylabel="validation frames")
+        ax.legend(fontsize=7, loc="upper left")
     return axes[0].figure
 
 

@@ -101,11 +101,13 @@ def write_report(out, info: dict, training: dict, suite: dict, diagnostics: dict
                   "The dotted line is the validation loss of always predicting the training mean.", ""]
     if suite:
         fig = plot_suite(suite, labels)
-        lines += ["## Closed loop on the benchmark levels (the paper's Fig. 9)", "",
+        lines += ["## Closed loop on the benchmark levels", "",
                   f"![benchmark]({_save(out, 'benchmark.png', fig)})", "", suite_table(suite, labels), "",
                   "TTF: time to the first failure (a collision, or the car completely out of its lane or off the "
                   "road). Autonomy: (1 - failures x 6 s / elapsed) x 100, the car put back on its lane centre "
-                  "after each failure. Brackets: 95 % bootstrap intervals over episodes.", ""]
+                  "after each failure. Brackets: 95 % bootstrap intervals over episodes. Time to failure is the paper's "
+                  "measure; its Fig. 9 follows it over data iterations (`--iterations`, notebook 04), not over levels.",
+                  ""]
         models = [n for n in training if n in next(iter(suite["levels"].values()))["drivers"]]
         for a, b in zip(models, models[1:]):
             lines += [f"Paired on the same seeds, {labels[b]} against {labels[a]}:"] + \
