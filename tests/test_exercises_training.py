@@ -103,31 +103,36 @@ def eval_json(run, level, name, ttf, seeds=None):
     path.write_text(json.dumps({"level": level, "per_episode": rows}))
 
 
-def test_measurable(capsys, tmp_path):
+def test_gain_prediction_reads_the_learners_runs(capsys, tmp_path):
+    from e2e_course.evaluation.stats import compare_runs
     eval_json(tmp_path, "cruise", "a", [10.0] * 10)
-    eval_json(tmp_path, "cruise", "same", [10.0] * 9 + [4.0])
     eval_json(tmp_path, "cruise", "worse", [3.0] * 10)
     eval_json(tmp_path, "cruise", "other-seeds", [3.0] * 10, seeds=list(range(20_000, 20_010)))
-    assert "no measurable difference" in verdict(capsys, True, dx.check_measurable, False, "a", "same", run=tmp_path)
-    assert "covers 0" in verdict(capsys, False, dx.check_measurable, True, "a", "same", run=tmp_path)
-    assert "right: worse is lower than a" in verdict(capsys, True, dx.check_measurable, True, "a", "worse",
-                                                     run=tmp_path)
-    assert "excludes 0" in verdict(capsys, False, dx.check_measurable, False, "a", "worse", run=tmp_path)
-    assert "time_to_failure" not in verdict(capsys, True, dx.check_measurable, True, "a", "worse",
-                                            metric="time_to_failure_s", run=tmp_path)
-    assert "True (measurably" in verdict(capsys, False, dx.check_measurable, None, "a", "worse", run=tmp_path)
-    assert "different seeds" in verdict(capsys, False, dx.check_measurable, True, "a", "other-seeds", run=tmp_path)
-    assert "no result for b.json" in verdict(capsys, False, dx.check_measurable, True, "a", "b", run=tmp_path)
+    runs = [json.loads((tmp_path / "eval" / "cruise" / f"{n}.json").read_text()) for n in ("a", "worse")]
+    diff = compare_runs(*runs, metric="autonomy_percent").differences["autonomy_percent"].difference.estimate
+    assert diff < -1                                     # computed the way a learner would, from the two files
+    right = verdict(capsys, True, dx.check_gain_prediction, 80, diff, "a", "worse", run=tmp_path)
+    assert "right: worse is lower than a" in right and "your prediction of 80.0 %" in right
+    miss = verdict(capsys, False, dx.check_gain_prediction, 80, diff + 5, "a", "worse", run=tmp_path)
+    assert "compare_runs" in miss and f"{diff:.1f}" not in miss and f"{diff + 5:.1f}" not in miss
+    assert "0..100" in verdict(capsys, False, dx.check_gain_prediction, 180, diff, "a", "worse", run=tmp_path)
+    assert "0..100" in verdict(capsys, False, dx.check_gain_prediction, None, diff, "a", "worse", run=tmp_path)
+    assert "different seeds" in verdict(capsys, False, dx.check_gain_prediction, 50, 0, "a", "other-seeds",
+                                        run=tmp_path)
+    assert "no result for b.json" in verdict(capsys, False, dx.check_gain_prediction, 50, 0, "a", "b", run=tmp_path)
 
 
 def test_dagger_round(capsys):
-    assert "right: beta 0.25: about 250 of 1000" in verdict(capsys, True, dx.check_dagger_round, 0.25, 250, "expert")
-    assert "right" in verdict(capsys, True, dx.check_dagger_round, 0.5, 500, "Expert", round_=1)
-    assert "not the model's" in verdict(capsys, False, dx.check_dagger_round, 0.75, 750, "expert")
-    assert "0.5^i" in verdict(capsys, False, dx.check_dagger_round, 0.5, 500, "expert")
-    assert "x 1000 steps" in verdict(capsys, False, dx.check_dagger_round, 0.25, 100, "expert")
-    assert "whoever drove" in verdict(capsys, False, dx.check_dagger_round, 0.25, 250, "model")
-    assert "give beta" in verdict(capsys, False, dx.check_dagger_round, None, None, None)
+    from e2e_course.drive.drivers.dagger import beta_schedule
+    b = beta_schedule(2)
+    assert "right: beta 0.25: about 250 of 1000" in verdict(capsys, True, dx.check_dagger_round, b, 1000 * b, 1000)
+    assert "right" in verdict(capsys, True, dx.check_dagger_round, beta_schedule(1), 500, 1000, round_=1)
+    misses = [verdict(capsys, False, dx.check_dagger_round, *args) for args in
+              [(1 - b, 750, 1000), (0.5, 500, 1000), (b, 100, 1000), (b, 250, 750), (None, None, None)]]
+    assert "whose controls" in misses[0] and "beta_schedule(i)" in misses[1] and "on average" in misses[2]
+    assert "who labels" in misses[3] and "three numbers" in misses[4]
+    for text in misses:                                  # a miss never gives the answer away
+        assert "0.25" not in text and "250" not in text and "1000 frames" not in text
 
 
 def test_checks_never_raise_on_odd_input(capsys):

@@ -1,4 +1,6 @@
 """Where the model looks on the course's frames (e2e_course.explain.maps, notebook 06)."""
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -17,7 +19,16 @@ from e2e_course.exercises.saliency import (
     check_vbp_map_sizes,
     pilotnet_map_sizes,
 )
-from e2e_course.explain.methods import ExplainError, crop_class_map, randomization_check, visual_backprop
+from e2e_course.explain.methods import (
+    ExplainError,
+    crop_class_map,
+    grad_cam,
+    map_grid,
+    randomization_check,
+    rank_correlation,
+    saliency,
+    visual_backprop,
+)
 from e2e_course.learn.models import PilotNet
 from e2e_course.data.preprocess import default_config
 from e2e_course.explain.maps import (
@@ -29,6 +40,7 @@ from e2e_course.explain.maps import (
     drive_expert,
     format_shares,
     pick_indices,
+    plot_class_shares,
     recolour_sky,
     where_it_looks,
 )
@@ -99,6 +111,21 @@ def test_saliency_by_class_on_rendered_frames_sums_to_one_per_method(expert_fram
         assert all(s.saliency == 0 for s in every.values() if s.code not in present)
     table = format_shares(results)
     assert "VisualBackProp" in table and "Grad-CAM" in table and "lane keeping" in table and "marking" in table
+    assert {m: s.grid for m, s in results["pilotnet"].items()} == {"vbp": (31, 98), "gradcam": (5, 22),
+                                                                  "occlusion": (10, 19)}
+    assert all(s.meaningful for s in results["pilotnet"].values()) and "not meaningful" not in table
+
+
+def test_a_map_too_short_to_read_by_class_is_flagged(expert_frames, pilotnet):
+    x = pilotnet.inputs(expert_frames.frames)
+    last = pilotnet.model.conv[9]                                   # PilotNet's last conv map: one row of 18
+    maps = grad_cam(pilotnet.model, x, layers=[last])
+    grid = map_grid(pilotnet.model, x, "gradcam", layers=[last])
+    shares = class_shares(maps, pilotnet.class_maps(expert_frames.class_maps), expert_frames.strategies, grid)
+    assert grid == (1, 18) and not shares.meaningful and shares.to_json()["all"]["meaningful"] is False
+    table = format_shares({"pilotnet": {"gradcam": shares}})
+    assert "1x18" in table and table.count("not meaningful") == len(shares.groups)
+    assert "not meaningful" in plot_class_shares(shares).axes[0].get_title()
 
 
 def test_shares_count_empty_maps_and_keep_their_sum_honest():
@@ -110,7 +137,8 @@ def test_shares_count_empty_maps_and_keep_their_sum_honest():
     assert shares.empty == {"all": 2, "lane_center": 0, "braking": 2}
     assert shares["lane_center"]["road"].saliency == 1.0 and shares["braking"]["road"].saliency == 0.0
     assert shares.sums_to_one()
-    assert shares.to_json(["road"])["braking"] == {"frames": 2, "empty_maps": 2, "classes": {
+    assert shares.to_json(["road"])["braking"] == {"frames": 2, "empty_maps": 2, "map_grid": None, "meaningful": True,
+                                                   "classes": {
         "road": {"saliency": 0.0, "pixels": 0.5, "enrichment": 0.0}}}
 
 
@@ -190,12 +218,26 @@ def test_exercise_checks_right_and_wrong(expert_frames, capsys):
     assert "crop the class map" in capsys.readouterr().out
     assert not check_sky_share("lots", classes, CONFIG)
 
-    assert check_head_randomisation(1.0, 0.2)
-    assert not check_head_randomisation(0.7, 0.2) and "conv layers too" in capsys.readouterr().out
-    assert not check_head_randomisation(1.0, 1.0) and not check_head_randomisation(None, None)
+    torch.manual_seed(3)
+    model, x = PilotNet().eval(), torch.randn(3, 3, 66, 200)
+    clone = copy.deepcopy(model)                                    # what the learner does
+    torch.manual_seed(0)
+    for m in clone.fc.modules():
+        if hasattr(m, "reset_parameters"):
+            m.reset_parameters()
+    vbp, cam = (rank_correlation(saliency(model, x, m), saliency(clone, x, m)) for m in ("vbp", "gradcam"))
+    assert vbp == pytest.approx(1.0) and cam < 0.99
+    capsys.readouterr()
+    assert check_head_randomisation(vbp, cam, model, x) and f"{cam:.2f}" in capsys.readouterr().out
+    misses = [(1.0, 0.0), (0.7, cam), (vbp, 1.0)] if abs(cam) > 0.05 else [(0.7, cam), (vbp, 1.0)]
+    for answer in misses:                                           # (1, 0) no longer passes unrun
+        assert not check_head_randomisation(*answer, model, x)
+        assert f"{cam:.2f}" not in capsys.readouterr().out
+    assert not check_head_randomisation(None, None, model, x)
 
     shares = class_shares(np.ones((4, 2, 2)), np.array([[[dashcam.ROAD, dashcam.VEHICLE]] * 2] * 4, np.uint8),
                           np.array(["lane_center", "lane_center", "braking", "braking"]))
-    by_method = {"gradcam": shares, "occlusion": shares}             # equal enrichment: not more
-    assert check_braking_vehicles(False, by_method) and not check_braking_vehicles(True, by_method)
+    by_method = {"gradcam": shares, "occlusion": shares}             # equal enrichment: a difference of 0
+    assert check_braking_vehicles((0.0, 0.0), by_method) and not check_braking_vehicles((1.0, 0.0), by_method)
+    assert "off" in capsys.readouterr().out
     assert not check_braking_vehicles("yes", by_method) and not check_braking_vehicles(True, {})

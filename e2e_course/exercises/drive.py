@@ -61,12 +61,14 @@ def _eval_result(run, level: str, name: str):
         return None, path
 
 
-def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str = "autonomy_percent", run=None,
-                     preset=None) -> bool:
-    """Exercise 2: is ``metric`` of driver ``b`` measurably different from driver ``a`` on ``level``
-    (paired on the same seeds, 95 % interval excluding 0)? ``answer``: True or False. Reads
-    ``eval/<level>/<driver>.json`` of the run folder (``run_suite`` writes them)."""
-    from ..evaluation.stats import StatsError, compare_runs
+def check_gain_prediction(prediction, difference, a: str = "pilotnet", b: str = "pilotnet-gain1",
+                          level: str = "cruise", run=None, preset=None) -> bool:
+    """Exercise 2 (predict, then measure): ``prediction``, the autonomy (%) you expected of driver
+    ``b`` (PilotNet at steering gain 1.0) on ``level`` before driving it; ``difference``, the paired
+    autonomy difference ``b - a`` on the same seeds that you read from ``compare_runs``. Both runs
+    are read from ``eval/<level>/<driver>.json`` of the run folder (``run_suite`` writes them)."""
+    from ..evaluation.stats import StatsError, compare_runs, summarise
+    metric = "autonomy_percent"
     if run is None:
         from ..notebook import course_root
         from ..presets import get_preset
@@ -76,40 +78,44 @@ def check_measurable(answer, a: str, b: str, level: str = "cruise", metric: str 
     missing = [p.name for r, p in ((ra, pa), (rb, pb)) if r is None]
     if missing:
         return not_yet(f"no result for {', '.join(missing)} on {level} yet: drive them with run_suite "
-                                  "into the run folder first")
+                       "into the run folder first")
+    p, d_given = number(prediction), number(difference)
+    if p is None or not 0 <= p <= 100 or d_given is None:
+        return not_yet("give your prediction (an autonomy in %, 0..100, written before driving) and the paired "
+                       "difference you measured (a number, gain 1.0 minus gain 1.5)")
     try:
         c = compare_runs(ra, rb, metric=metric, name_a=a, name_b=b)
     except StatsError as exc:
         return not_yet(f"these two runs cannot be compared paired: {exc}")
     d = c.differences[metric]
-    if not isinstance(answer, bool):
-        return not_yet("answer True (measurably different) or False (no measurable difference)")
-    if answer == d.measurable:
-        return correct(f"{d.verdict} (difference {d.difference}, 95 % interval over {d.difference.n} seeds)")
-    if d.measurable:
-        return not_yet("the paired difference's 95 % interval excludes 0: look at compare_runs(...)"
-                                  ".differences, not only at the two means")
-    return not_yet("the paired difference's 95 % interval covers 0: two means that look apart can "
-                              "still be noise over so few seeds")
+    if abs(d_given - d.difference.estimate) > 0.05 + 1e-9:
+        return not_yet(f"read compare_runs({a} result, {b} result).differences['{metric}'].difference: the "
+                       f"estimate of {b} minus {a}, paired on the same seeds (not the difference of two "
+                       "rounded table cells)")
+    measured = summarise(rb)[metric].estimate
+    return correct(f"{d.verdict}; {b} drove at {measured:.1f} % against your prediction of {p:.1f} % "
+                   f"({measured - p:+.1f} points off)")
 
 
-def check_dagger_round(beta, expert_steps, labels_by, round_: int = 2, steps: int = 1000) -> bool:
+def check_dagger_round(beta, expert_steps, expert_labels, round_: int = 2, steps: int = 1000) -> bool:
     """Exercise 3: in DAgger round ``round_``, the probability that a step executes the expert's
-    controls, about how many of ``steps`` steps that is, and who labels the recorded frames."""
+    controls, about how many of ``steps`` steps that is, and how many of the ``steps`` recorded
+    frames carry the expert's label (``DaggerDriver`` and ``dagger_rollouts`` say)."""
     from ..drive.drivers.dagger import beta_schedule
-    b, n = number(beta), number(expert_steps)
+    b, n, k = number(beta), number(expert_steps), number(expert_labels)
     want = beta_schedule(round_)
-    if b is None or n is None or not isinstance(labels_by, str):
-        return not_yet("give beta (a probability), the expected expert steps (a number) and "
-                                  "labels_by ('expert' or 'model'); see beta_schedule")
+    if b is None or n is None or k is None:
+        return not_yet("give three numbers: beta (a probability), the expected steps the expert drives, and the "
+                       "recorded frames labelled by the expert; see beta_schedule and notebook 04, section 6")
     if not math.isclose(b, want, abs_tol=1e-9):
         if math.isclose(b, 1 - want, abs_tol=1e-9):
-            return not_yet("beta is the probability of the *expert's* controls, not the model's")
-        return not_yet(f"beta_i = 0.5^i: what is it for round {round_}?")
+            return not_yet("whose controls does beta give the chance of? Read beta_schedule's and DaggerDriver's "
+                           "docstrings")
+        return not_yet(f"beta_schedule(i) gives beta for round i: call it for round {round_}")
     if abs(n - want * steps) > 0.02 * steps:
-        return not_yet(f"with probability {want:g} per step, about {want:g} x {steps} steps")
-    if labels_by.strip().lower() != "expert":
-        return not_yet("the recorded label is always what the expert would do in the visited state, "
-                                  "whoever drove that step")
-    return correct(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, every "
-                         "frame labelled by the expert (the model's own states, corrected)")
+        return not_yet(f"beta is the chance per step; how many of {steps} steps is that on average?")
+    if abs(k - steps) > 0.5:
+        return not_yet("who labels a frame that the model drove? Read how dagger_rollouts labels the frames it "
+                       "records (its manifest's label_mode says it too)")
+    return correct(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, all {steps} "
+                   "frames labelled by the expert (the model's own states, corrected)")
