@@ -189,7 +189,7 @@ def run_iterations(out, base_models: dict, config: IterationConfig = IterationCo
 
 def write_fig9(root: Path, history: dict, notes: list, levels, preset) -> dict:
     """Fig. 9 over rounds as a PNG, a JSON of the intervals and a short Markdown page."""
-    fig = plot_iterations(history)
+    fig = plot_iterations(history, levels=",".join(level_names(levels)), episode_s=preset.eval_seconds)
     fig.savefig(root / "fig9.png", dpi=90)
     pyplot().close(fig)
     data = {f"{w}/{k}": [{m: p[m].to_dict() for m in p} for p in pts] for (w, k), pts in history.items()}
