@@ -60,3 +60,14 @@ def test_the_product_text_names_no_one_machine():
         m = MACHINE.search(f.read_text())
         assert m is None, f"{f.relative_to(root)}: '{m.group(0)}'"
     assert os.path.sep + "work" + os.path.sep not in (root / "README.md").read_text()
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_the_stored_outputs_are_the_laptop_run_and_the_header_says_so(path):
+    nb = json.loads(path.read_text())
+    first = next(c for c in nb["cells"] if c["cell_type"] == "code")
+    printed = "".join("".join(o.get("text", "")) for o in first.get("outputs", []))
+    assert "preset: laptop " in printed, f"the stored outputs are not the laptop run: {printed[:200]!r}"
+    assert all(c.get("execution_count") or not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code")
+    title = "".join(nb["cells"][0]["source"])
+    assert re.search(r"Outputs below: the `laptop` preset, executed in \d+ (s|min) on a \d+-core ", title), title[-300:]
