@@ -94,17 +94,12 @@ def check_balanced_count(n, data=None, config=None, seed: int = 0) -> bool:
     the run folder's ``runs/<preset>/data``, which notebook 01 records) with ``config`` (default:
     histogram-bin balancing, ``BalanceConfig(hist_bins=21)``) and ``seed``."""
     from ..data.balance import BalanceConfig, balance_dataset
-    from ..data.dataset import DatasetError, open_dataset
-    from ..notebook import run_folder, shown
     count = integer(n)
     if count is None:
         return not_yet("give a whole number of frames: len(idx) for idx, report = balance_dataset(...)")
-    data = data if data is not None else run_folder() / "data"
-    try:
-        ds = open_dataset(data)
-    except (DatasetError, OSError) as exc:
-        return not_yet(f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
-                                  "e2e_course.notebook.ensure_data(), first")
+    ds = _learners_dataset(data)
+    if ds is None:
+        return False
     config = config or BalanceConfig(hist_bins=21)
     idx, report = balance_dataset(ds, config, seed=seed)
     if count == len(idx):
@@ -169,20 +164,15 @@ def check_turn_threshold(predicted, measured, threshold: float = EXERCISE_TURN_T
     with ``BalanceConfig(turn_threshold=threshold)``, and the count measured by running it on the
     dataset at ``data`` (default the run folder's) with ``seed``. The measurement must match."""
     from ..data.balance import BalanceConfig, balance_dataset
-    from ..data.dataset import DatasetError, open_dataset
-    from ..notebook import run_folder, shown
     guess, count = integer(predicted), integer(measured)
     if guess is None:
         return not_yet("write your prediction first, a whole number of frames, before you run balance_dataset")
     if count is None:
         return not_yet("then measure: give len(idx) for idx, report = balance_dataset(ds, "
                        f"BalanceConfig(turn_threshold={threshold:g}), seed={seed})")
-    data = data if data is not None else run_folder() / "data"
-    try:
-        ds = open_dataset(data)
-    except (DatasetError, OSError) as exc:
-        return not_yet(f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
-                       "e2e_course.notebook.ensure_data(), first")
+    ds = _learners_dataset(data)
+    if ds is None:
+        return False
     idx, report = balance_dataset(ds, BalanceConfig(turn_threshold=threshold), seed=seed)
     if count != len(idx):
         if count == len(balance_dataset(ds, BalanceConfig(), seed=seed)[0]):
@@ -195,3 +185,16 @@ def check_turn_threshold(predicted, measured, threshold: float = EXERCISE_TURN_T
                    f"{len(ds)} pass |steering| > {threshold:g} and are doubled. Your prediction was "
                    + ("exact" if off == 0 else f"{abs(off)} {'over' if off > 0 else 'under'}")
                    + ": a lower threshold doubles more frames, so the turns' share grows")
+
+
+def _learners_dataset(data):
+    """The learner's dataset (default: the run folder's), or None after saying how to record one."""
+    from ..data.dataset import DatasetError, open_dataset
+    from ..notebook import run_folder, shown
+    data = data if data is not None else run_folder() / "data"
+    try:
+        return open_dataset(data)
+    except (DatasetError, OSError) as exc:
+        not_yet(f"no dataset at {shown(data)} ({type(exc).__name__}): run notebook 01, or "
+                "e2e_course.notebook.ensure_data(), first")
+        return None
