@@ -10,7 +10,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "e2e_course"
 # ground floor 0 ... face 9; a module may import from its own package or from a package of a lower rank
 # (the loose modules of the ground floor and of the face may import each other)
 RANKS = {
-    0: ["_version", "errors", "controls", "presets", "files", "plotting"],
+    0: ["_version", "errors", "controls", "presets", "files", "plotting", "progress"],
     1: ["sim"],
     2: ["data"],
     3: ["learn", "gta"],

@@ -20,7 +20,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import torch
-from tqdm.auto import tqdm
 
 from ..drive.backends import make_backend
 from ..drive.drivers import ConstantDriver
@@ -31,6 +30,7 @@ from ..errors import CourseError
 from ..explain.maps import Explainer
 from ..files import atomic_write_json, file_sha256
 from ..presets import CONSTANT_THROTTLE, STEERING_GAIN, THROTTLE_CAP
+from ..progress import progress_bar
 from ..sim.scenarios import LEVELS, level_names, level_scenario
 from .metrics import EpisodeMetrics, EvalConfig, FailureGallery, aggregate, finite_json, score_episodes
 
@@ -184,7 +184,7 @@ def run_suite(drivers: dict, config: EvalConfig, out=None, log=print) -> dict:
                          "threads": 1 if config.workers > 1 else None, "settings": settings, "path": path})
     if log and len(jobs) < len(names) * len(drivers):
         log(f"      {len(names) * len(drivers) - len(jobs)} (driver, level) results evaluated earlier, kept")
-    bar = tqdm(total=len(jobs), desc="benchmark", unit="job", disable=not config.progress or not jobs)
+    bar = progress_bar(total=len(jobs), desc="benchmark", unit="job", disable=not config.progress or not jobs)
     for job, metrics in _run_all(jobs, config.workers):
         metrics["settings"], metrics["level"] = job["settings"], job["level"]
         if job["path"] is not None:

@@ -19,13 +19,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm.auto import tqdm
 
 from ..drive.lockstep import run_lockstep
 from ..drive.loop import EpisodeRules, EpisodeSummary, Observer, autonomy_percent
 from ..drive.video import overlay
 from ..files import atomic_write_bytes
 from ..presets import DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, get_preset
+from ..progress import progress_bar
 from ..sim.scenarios import EVAL_SEED_BASE, ScenarioError, check_scenario
 from .stats import with_intervals
 
@@ -246,8 +246,8 @@ def evaluate(driver, backend, config: EvalConfig, observers=(), keep_traces: boo
     ``backend`` may be a list of backends: as many episodes are then driven side by side
     (:func:`~e2e_course.drive.lockstep.run_lockstep`)."""
     backends = list(backend) if isinstance(backend, (list, tuple)) else [backend]
-    bar = tqdm(total=config.episodes, desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
-               unit="episode", disable=not config.progress)
+    bar = progress_bar(total=config.episodes, desc=desc or f"evaluate {getattr(driver, 'name', 'driver')}",
+                       unit="episode", disable=not config.progress)
 
     def shown(row, summary, arrays):
         bar.set_postfix(ttf=f"{row.time_to_failure_s:.0f}s", failures=summary.failures)

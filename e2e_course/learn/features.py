@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from ..data.augment import darken, flip, lateral_axis
 from ..data.dataset import dataset_view, open_dataset
 from ..data.preprocess import preprocess_batch
 from ..errors import CourseError
 from ..files import atomic_save_npy, atomic_write_json
+from ..progress import progress_bar
 from .checkpoint import dataset_hash
 from .models import feature_shape
 
@@ -177,8 +177,8 @@ def compute_features(frames_fn, indices, features, config, variant: Variant, set
     features = features.to(device).eval()
     if device.type == "cpu":   # faster convs on CPU, same numbers (bench/train.py)
         features = features.to(memory_format=torch.channels_last)
-    for start in tqdm(range(0, len(indices), batch_size), desc=f"{name} features ({variant.name})",
-                      disable=not settings.progress, unit="batch", leave=False):
+    for start in progress_bar(range(0, len(indices), batch_size), desc=f"{name} features ({variant.name})",
+                              disable=not settings.progress, unit="batch", leave=False):
         rows = slice(start, start + batch_size)
         part = None if factors is None else factors[rows]
         x = preprocess_batch(apply_variant(frames_fn(indices[rows]), variant.name, variant.axis, part), config)

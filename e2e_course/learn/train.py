@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
 from ..controls import STEERING_MAX, THROTTLE_MAX
 from ..data.augment import Augmenter
@@ -40,6 +39,7 @@ from ..data.preprocess import PreprocessConfig, config_for_dataset
 from ..errors import CourseError
 from ..files import atomic_write_bytes, atomic_write_json, shown
 from ..presets import get_preset
+from ..progress import progress_bar
 from .backbones import MEAN_RGB, STD_RGB
 from .checkpoint import (
     CheckpointError,
@@ -587,8 +587,8 @@ def _train(ds, cfg: TrainConfig, run_dir: Path, session: Session, resume: bool, 
 def _train_one_epoch(trainer, inputs: Inputs, opt, cfg: TrainConfig, epoch: int, session: Session):
     """(mean loss, frames) of one epoch over every process; raises :class:`NonFiniteLoss`."""
     ctx = session.ctx
-    bar = tqdm(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
-               disable=not session.progress, leave=False, unit="batch")
+    bar = progress_bar(inputs.epoch(epoch), total=inputs.n_batches, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}",
+                       disable=not session.progress, leave=False, unit="batch")
     try:
         loss, count = fit_epoch(trainer, bar, opt, ctx)
     finally:

@@ -10,12 +10,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from tqdm.auto import tqdm
 
 from ..controls import STEERING_MAX, Controls
 from ..drive.backends import make_backend
 from ..drive.drivers.expert import WHEELBASE, ExpertDriver
 from ..drive.loop import Observer, StopWhen, run_episode
+from ..progress import progress_bar
 from ..sim.env import STEERING_RANGE
 from ..sim.scenarios import CONDITIONS
 from .config import CollectConfig
@@ -118,7 +118,7 @@ class ProgressBar:
     """A tqdm bar over the frames of a recording, fed with counts (``bar(n)``)."""
 
     def __init__(self, total: int, initial: int, desc: str = "collect", disable: bool = False):
-        self.bar = tqdm(total=total, initial=min(initial, total), desc=desc, unit="frame", disable=disable)
+        self.bar = progress_bar(total=total, initial=min(initial, total), desc=desc, unit="frame", disable=disable)
         self.initial = initial
 
     def __call__(self, new: int) -> None:
