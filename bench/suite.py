@@ -33,13 +33,16 @@ from e2e_course.drive.backends import make_backend
 from e2e_course.drive.drivers.model import ModelDriver
 from e2e_course.drive.lockstep import auto_batch, prepare_inference, run_lockstep
 from e2e_course.drive.loop import EpisodeRules
-from e2e_course.evaluation.benchmark import level_scenario, level_seeds
 from e2e_course.learn.train import TrainConfig
 from e2e_course.learn.train_one import train_one
 from e2e_course.presets import get_preset
 from e2e_course.report.figures import display_name
+from e2e_course.sim.scenarios import LEVELS, level_scenario
 
 KINDS = ("pilotnet", "efficientnet_lite0")
+
+
+LAPTOP = get_preset("laptop")
 
 
 def checkpoint(kind: str, run: Path | None, scratch: Path) -> Path:
@@ -85,7 +88,7 @@ def measure(kind: str, ckpt: Path, args, scenario: dict) -> dict:
     driver = ModelDriver(ckpt, cpu_threads=1)
     prepare_inference(driver)            # as run_lockstep sets it, so K is chosen on the settings that drive
     k = args.batch or auto_batch(driver, (88, 200, 3), 8)
-    seeds = level_seeds("cruise", k)
+    seeds = LEVELS["cruise"].seeds(k)
     lanes = backends(k, scenario)
     frames = [lanes[0].reset(seed=s).frame for s in seeds]
     rows: dict[str, list] = {}
@@ -122,7 +125,7 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=None, help="episodes side by side (default: auto_batch)")
     args = p.parse_args()
     torch.set_num_threads(1)
-    scenario = level_scenario("cruise", get_preset("laptop"))
+    scenario = level_scenario("cruise", LAPTOP.vehicles_count, LAPTOP.eval_seconds)
     cpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
     cpu = next((line.split(":", 1)[1].strip() for line in cpu.splitlines() if line.startswith("Model name")), "?")
     print(f"CPU {cpu}; 1 thread; cruise level, laptop traffic; {args.steps} steps per episode; "
