@@ -12,8 +12,9 @@ For PilotNet and EfficientNet-Lite0, one worker on 1 CPU thread (as the suite's 
 * ``floor``: 1 / (bare highway-env step with its dashcam render + the batched forward at K / K), the
   cost no closed loop can go under. Target: lockstep >= 0.8x its floor.
 
-Also the channels-last memory format against the default one for each model's forward at K (the
-reason ``CHANNELS_LAST_MODELS`` lists a model). Rounds are interleaved; the table shows medians.
+Each driver runs its forward as the benchmark does (ONNX Runtime for the models in
+``ONNX_RUNTIME_MODELS``; bench/onnx_runtime.py compares it with torch). Rounds are interleaved;
+the table shows medians.
 ``--run`` takes ``<run>/<kind>/best.pt``; otherwise a tiny checkpoint is trained on the sample
 dataset (speed does not depend on how well it drives).
 """
@@ -31,7 +32,7 @@ import torch
 from e2e_course.controls import Controls
 from e2e_course.drive.backends import make_backend
 from e2e_course.drive.drivers.model import ModelDriver
-from e2e_course.drive.lockstep import auto_batch, prepare_inference, run_lockstep
+from e2e_course.drive.lockstep import auto_batch, run_lockstep
 from e2e_course.drive.loop import EpisodeRules
 from e2e_course.learn.train import TrainConfig
 from e2e_course.learn.train_one import train_one
@@ -86,7 +87,6 @@ def forward_ms(driver, frames: list, repeats: int = 5) -> float:
 
 def measure(kind: str, ckpt: Path, args, scenario: dict) -> dict:
     driver = ModelDriver(ckpt, cpu_threads=1)
-    prepare_inference(driver)            # as run_lockstep sets it, so K is chosen on the settings that drive
     k = args.batch or auto_batch(driver, (88, 200, 3), 8)
     seeds = LEVELS["cruise"].seeds(k)
     lanes = backends(k, scenario)
@@ -105,16 +105,9 @@ def measure(kind: str, ckpt: Path, args, scenario: dict) -> dict:
                 rows.setdefault("sim_ms", []).append(sim)
                 rows.setdefault("fwd_ms", []).append(fwd)
                 rows.setdefault(what, []).append(1000.0 / (sim + fwd))
-    layouts: dict[str, list] = {}
-    formats = [("default", torch.contiguous_format), ("channels-last", torch.channels_last)]
-    for r in range(2 * args.rounds):
-        for name, fmt in formats if r % 2 == 0 else formats[::-1]:
-            driver.model.to(memory_format=fmt)
-            layouts.setdefault(name, []).append(forward_ms(driver, frames))
-    layouts = {name: statistics.median(v) for name, v in layouts.items()}
     for lane in lanes:
         lane.close()
-    return {"kind": kind, "k": k, **{n: statistics.median(v) for n, v in rows.items()}, "layouts": layouts}
+    return {"kind": kind, "k": k, **{n: statistics.median(v) for n, v in rows.items()}}
 
 
 def main() -> None:
@@ -139,11 +132,6 @@ def main() -> None:
         print(f"| {display_name(r['kind'])} | {r['k']} | {r['one']:.1f} | {r['lockstep']:.1f} | {r['floor']:.1f} | "
               f"{r['lockstep'] / r['one']:.2f}x | {r['lockstep'] / r['floor']:.2f}x | {r['sim_ms']:.1f} | "
               f"{r['fwd_ms']:.1f} |")
-    print("\n| model | forward at K per frame, default memory (ms) | channels-last (ms) | channels-last speed-up |")
-    print("|---|---|---|---|")
-    for r in results:
-        d, c = r["layouts"]["default"], r["layouts"]["channels-last"]
-        print(f"| {display_name(r['kind'])} (K={r['k']}) | {d:.1f} | {c:.1f} | {d / c:.2f}x |")
 
 
 if __name__ == "__main__":

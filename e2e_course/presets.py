@@ -27,7 +27,8 @@ CONSTANT_THROTTLE = 23.0       # the constant baseline's throttle: holds about 2
 DEFAULT_VIEW = "dashcam"       # the camera of new datasets (see e2e_course.sim.views)
 LOCKSTEP_MAX_BATCH = 8         # at most this many episodes driven side by side by one worker
 LOCKSTEP_MIN_GAIN = 0.10       # a bigger batch must cut the decision time per frame by this fraction
-CHANNELS_LAST_MODELS = ("efficientnet_lite0",)   # faster on a CPU in channels-last memory (bench/suite.py)
+# driven through ONNX Runtime on a CPU: the same outputs, a faster forward (bench/onnx_runtime.py)
+ONNX_RUNTIME_MODELS = ("pilotnet", "efficientnet_lite0")
 
 # The road and traffic the expert records in, by name: collection cycles a preset's conditions per
 # episode. Their settings (and the benchmark's levels) are in e2e_course.sim.scenarios.

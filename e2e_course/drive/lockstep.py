@@ -12,10 +12,9 @@ import copy
 import time
 
 import numpy as np
-import torch
 
 from ..errors import CourseError
-from ..presets import CHANNELS_LAST_MODELS, LOCKSTEP_MAX_BATCH, LOCKSTEP_MIN_GAIN
+from ..presets import LOCKSTEP_MAX_BATCH, LOCKSTEP_MIN_GAIN
 from .backends.base import DrivingStatus, Observation
 from .drivers.base import Driver
 from .loop import EpisodeRules, EpisodeRun
@@ -70,15 +69,6 @@ def per_frame_ms(driver: Driver, obs: Observation, k: int, repeats: int = 3) -> 
     return min(times) * 1000.0 / k
 
 
-def prepare_inference(driver: Driver) -> None:
-    """CPU inference settings that a bench showed faster with the same outputs: channels-last memory
-    for the models in ``CHANNELS_LAST_MODELS`` (bench/suite.py). Once per worker; idempotent."""
-    model = getattr(driver, "model", None)
-    if isinstance(model, torch.nn.Module) and getattr(driver, "kind", None) in CHANNELS_LAST_MODELS \
-            and next(model.parameters()).device.type == "cpu":
-        model.to(memory_format=torch.channels_last)
-
-
 def run_lockstep(backends: list, driver: Driver, seeds: list, rules: EpisodeRules = EpisodeRules(),
                  observers=(), on_end=None) -> list:
     """Drive one episode per seed, ``len(backends)`` at a time; returns their summaries in seed order.
@@ -88,7 +78,6 @@ def run_lockstep(backends: list, driver: Driver, seeds: list, rules: EpisodeRule
     the next seed. Each step's decision time is shared out equally over the episodes it served.
     """
     lanes = min(len(backends), len(seeds))
-    prepare_inference(driver)
     drivers = [driver] * lanes if driver.shares_episodes or lanes == 1 else \
         [lane_copy(driver, backends) for _ in range(lanes)]
     lane_observers = [list(observers)] + [[o.lane() for o in observers] for _ in range(1, lanes)]

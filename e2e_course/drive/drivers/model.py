@@ -17,7 +17,8 @@ from ...data.preprocess import PreprocessConfig, PreprocessError, preprocess
 from ...errors import CourseError
 from ...learn.checkpoint import load_model
 from ...learn.device import pick_device
-from ...presets import STEERING_GAIN, THROTTLE_CAP
+from ...learn.onnx_runtime import OnnxForward
+from ...presets import ONNX_RUNTIME_MODELS, STEERING_GAIN, THROTTLE_CAP
 from .base import Driver, DriverOutput, DriverSettingError
 
 TORCH_THREADS = torch.get_num_threads()      # torch's own count in this process, before any driver set one
@@ -32,7 +33,7 @@ class ModelDriver(Driver):
     shares_episodes = True         # reset only checks the backend; a step keeps nothing for the next
 
     def __init__(self, checkpoint, steering_gain: float = STEERING_GAIN, throttle_cap: float = THROTTLE_CAP, device=None,
-                 model=None, meta=None, cpu_threads: int | None = None):
+                 model=None, meta=None, cpu_threads: int | None = None, onnx_runtime: bool | None = None):
         if model is None:
             device = pick_device(device)
             model, meta = load_model(checkpoint, device=device)
@@ -52,6 +53,9 @@ class ModelDriver(Driver):
         # is big enough to profit from every core (bench/drive.py). None: 1 thread for the first two, torch's
         # own for VGG-19. Set once per episode (reset), not per step: torch's count is process-wide.
         self.cpu_threads = cpu_threads if cpu_threads is not None else (0 if self.kind == "vgg19" else 1)
+        onnx = onnx_runtime if onnx_runtime is not None else self.kind in ONNX_RUNTIME_MODELS
+        self.runtime = "onnxruntime" if onnx and self.device.type == "cpu" else "torch"
+        self.onnx_forward: OnnxForward | None = None       # exported on the first frame
 
     def use_threads(self) -> None:
         """Give torch this driver's CPU thread count (``cpu_threads``; 0: torch's own); on a GPU, nothing."""
@@ -99,7 +103,16 @@ class ModelDriver(Driver):
     def predict_batch(self, frames) -> np.ndarray:
         """Normalised [steering, throttle] of each frame, (K, 2), from one forward of the K frames."""
         x = torch.stack([preprocess(f, self.config) for f in frames]).to(self.device)
-        return self.model(x).float().cpu().numpy()
+        return self.forward(x).float().cpu().numpy()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's output for a batch, by ``self.runtime``: ONNX Runtime on a CPU for the models
+        in ``ONNX_RUNTIME_MODELS`` (the same outputs to float rounding, a faster forward), else torch."""
+        if self.runtime == "torch":
+            return self.model(x)
+        if self.onnx_forward is None:
+            self.onnx_forward = OnnxForward(self.model, x[:1], self.cpu_threads or 1)
+        return self.onnx_forward(x)
 
     def act(self, obs) -> DriverOutput:
         self.last_raw = self.predict(obs.frame)
