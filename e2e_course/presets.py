@@ -57,6 +57,9 @@ class Preset:
                                           # only, as the paper had (bench/side_cameras.py: no gain overall)
     collect_conditions: tuple = COURSE_ONLY   # scenario names cycled per collection episode (notebook 01)
     suite: str = "standard"    # the benchmark levels (a suite of e2e_course.sim.scenarios.SUITES)
+    first_run_frames: int | None = None   # Fig. 9's round 0 (--iterations): a first recording of this many
+                                          # frames, the course only, the default mix, trained in the iterations
+                                          # folder; None: round 0 is the pipeline's own run (notebook 04)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -78,15 +81,17 @@ PRESETS: dict[str, Preset] = {
                     vehicles_count=12, collect_conditions=COURSE_AND_CURVES, suite="quick"),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
-                     eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION),
+                     eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION, first_run_frames=6_000),
     "paper": Preset("paper", collect_frames=85_000, episode_seconds=120, train_frames=70_000,
                     val_frames=15_000, epochs=20, batch_size=128, patience=4, eval_episodes=10,
-                    eval_seconds=300, vehicles_count=20, collect_conditions=EVERY_CONDITION),
+                    eval_seconds=300, vehicles_count=20, collect_conditions=EVERY_CONDITION, first_run_frames=28_000),
 }
 
 
 MAX_SEED = 2 ** 31 - 1         # the largest reset seed every command accepts (numpy's and highway-env's)
 MAX_SIDE_CAMERA_M = 2.0        # half a lane: further out a side camera sees the next lane's centre
+MAX_ITERATIONS = 10            # rounds of Fig. 9's data iterations (--iterations) at most
+DAGGER_MIN_ROLLOUTS = 4        # a DAgger round drives at least this many episodes, each on its own seed
 MAX_WORKERS = 4                # default simulator processes (collect, the benchmark): one per core, at most this many
 
 

@@ -49,7 +49,8 @@ def test_the_users_scenario_settings_override_a_conditions_and_the_condition_the
 def test_presets_name_known_conditions_and_quick_records_the_levels_of_its_suite():
     assert get_preset("quick").collect_conditions == ("course", "tight curves")
     assert level_names(get_preset("quick").suite) == ["cruise", "curves"]
-    assert get_preset("laptop").collect_conditions == tuple(CONDITIONS)
+    # dusk and narrow lanes are conditions Fig. 9's mix rounds add when a model fails there, not the pipeline's
+    assert get_preset("laptop").collect_conditions == tuple(c for c in CONDITIONS if c not in ("dusk", "narrow lanes"))
     for name in ("quick", "laptop", "paper"):
         assert check_conditions(get_preset(name).collect_conditions)
 

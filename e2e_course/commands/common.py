@@ -13,6 +13,7 @@ from ..presets import (
     CONSTANT_THROTTLE,
     DEFAULT_VIEW,
     ENV_VAR,
+    MAX_ITERATIONS,
     MAX_SEED,
     MAX_SIDE_CAMERA_M,
     PRESETS,
@@ -64,7 +65,7 @@ LOADER_WORKERS = NumberRange(0, 64)
 EPOCHS = NumberRange(1, 10_000)
 BATCH_SIZE = NumberRange(1, 65_536)
 LEARNING_RATE = NumberRange(0.0, 1.0, whole=False, lo_open=True)
-ROUNDS = NumberRange(0, 100)
+ROUNDS = NumberRange(0, MAX_ITERATIONS)
 GAIN = NumberRange(0.0, 10.0, whole=False, lo_open=True)
 FRACTION = NumberRange(0.0, 1.0, whole=False, lo_open=True)
 THROTTLE = NumberRange(-THROTTLE_MAX, THROTTLE_MAX, whole=False)

@@ -1,6 +1,8 @@
 """``e2e-course pipeline``: the whole course in one command (the README's main job)."""
 from __future__ import annotations
 
+import argparse
+
 from .common import PROCESSES, ROUNDS, SEED, add_inference, add_preset, add_progress, add_view
 
 
@@ -17,10 +19,11 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=PROCESSES, default=None,
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
     p.add_argument("--iterations", type=ROUNDS, default=0, metavar="K",
-                   help="then K rounds of improving the data, the paper's Fig. 9 (default 0)")
-    p.add_argument("--ways", default="mix,dagger", help="how rounds improve the data: mix (the paper's strategy "
-                                                        "re-tuning), dagger, or both (default)")
-    p.add_argument("--iteration-levels", default="cruise,traffic,curves", help="levels each round is scored on")
+                   help=f"then K rounds of improving the data, the paper's Fig. 9 ({ROUNDS.describe()}; default 0)")
+    p.add_argument("--ways", type=ways, default="mix,dagger",
+                   help="how rounds improve the data: mix (the paper's strategy re-tuning), dagger, or both (default)")
+    p.add_argument("--iteration-levels", type=iteration_levels, default="cruise,traffic,curves",
+                   help="levels each round is scored on (a suite name or a comma list; default cruise,traffic,curves)")
     add_view(p)
     add_inference(p)
     add_progress(p)
@@ -32,16 +35,25 @@ def run(args) -> int:
     preset = get_preset(args.preset)
     config = PipelineConfig(preset=preset, seed=args.seed, weights=args.weights, allow_random_init=args.allow_random_init,
                             gain=args.gain, cap=args.throttle_cap, levels=args.suite, view=args.view,
-                            workers=args.workers, iterations=args.iterations, ways=_ways(args.ways),
+                            workers=args.workers, iterations=args.iterations, ways=args.ways,
                             iteration_levels=args.iteration_levels, progress=not args.no_progress)
     run_pipeline(args.out or f"runs/{preset.name}", config)
     return 0
 
 
-def _ways(text: str) -> tuple:
-    from ..experiments.iterations import WAYS
-    ways = tuple(w.strip() for w in text.split(",") if w.strip())
-    bad = [w for w in ways if w not in WAYS]
-    if bad or not ways:
-        raise SystemExit(f"e2e-course pipeline: error: --ways {text!r}: expected some of {', '.join(WAYS)}")
-    return ways
+def ways(text: str) -> tuple:
+    """An argparse ``type=``: ``--ways`` checked while the command line is parsed, before any work."""
+    from ..experiments.iterations import IterationError, check_ways
+    try:
+        return check_ways(text)
+    except IterationError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--ways: ")) from None
+
+
+def iteration_levels(text: str) -> str:
+    """An argparse ``type=``: ``--iteration-levels`` checked while the command line is parsed."""
+    from ..experiments.iterations import IterationError, check_levels
+    try:
+        return check_levels(text)
+    except IterationError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--iteration-levels: ")) from None

@@ -88,7 +88,7 @@ def run_lockstep(backends: list, driver: Driver, seeds: list, rules: EpisodeRule
     the next seed. Each step's decision time is shared out equally over the episodes it served.
     """
     lanes = min(len(backends), len(seeds))
-    prepare_inference(driver)
+    prepare_inference(driver.batch_partner() or driver)
     drivers = [driver] * lanes if driver.shares_episodes or lanes == 1 else \
         [lane_copy(driver, backends) for _ in range(lanes)]
     lane_observers = [list(observers)] + [[o.lane() for o in observers] for _ in range(1, lanes)]
@@ -129,6 +129,9 @@ def lane_copy(driver: Driver, backends: list) -> Driver:
     """An independent copy of ``driver`` for one lane; backends it holds from earlier episodes are
     not copied (``reset`` hands it its lane's)."""
     memo = {id(b): b for b in backends}
+    partner = driver.batch_partner()
+    if partner is not None:                 # shared by every lane: its one batched decision serves them all
+        memo[id(partner)] = partner
     held = getattr(driver, "backend", None)
     if held is not None:
         memo[id(held)] = None
@@ -136,14 +139,22 @@ def lane_copy(driver: Driver, backends: list) -> Driver:
 
 
 def decide(active: dict, drivers: list) -> list:
-    """(lane, decision, ms) for every active lane: one ``act_batch`` call per distinct driver."""
+    """(lane, decision, ms) for every active lane: one ``act_batch`` call per distinct driver, or per
+    distinct :meth:`~e2e_course.drive.drivers.base.Driver.batch_partner` (then each lane's driver
+    decides after it)."""
     groups: dict[int, list] = {}
     for lane in active:
-        groups.setdefault(id(drivers[lane]), []).append(lane)
+        groups.setdefault(id(drivers[lane].batch_partner() or drivers[lane]), []).append(lane)
     decisions = []
     for lanes in groups.values():
         t0 = time.perf_counter()
-        outs = drivers[lanes[0]].act_batch([active[lane].observation for lane in lanes])
+        observations = [active[lane].observation for lane in lanes]
+        partner = drivers[lanes[0]].batch_partner()
+        if partner is None:
+            outs = drivers[lanes[0]].act_batch(observations)
+        else:
+            outs = [drivers[lane].act_after(o, first) for lane, o, first in
+                    zip(lanes, observations, partner.act_batch(observations))]
         ms = (time.perf_counter() - t0) * 1000.0 / len(lanes)
         decisions += [(lane, out, ms) for lane, out in zip(lanes, outs)]
     return decisions

@@ -1,55 +1,86 @@
 """The paper's Fig. 9: collect -> train -> evaluate -> improve the data, round after round
 (notebook 04; ``e2e-course pipeline --iterations K``).
 
-Round 0 is the pipeline's run (its data and models). Each later round improves the data one
-of two ways and retrains every model from scratch on everything collected so far (round 0's
-validation frames stay the validation set of every round; every frame a round adds trains):
+Round 0 is a first run, made the way a team starts: at a preset with ``first_run_frames`` (laptop,
+paper) the expert records that many frames on the course alone with the default mix, and every
+model trains on them in the iterations folder (the paper's first run had not yet seen its
+failures; the pipeline's own run, on every condition, stays as it is). At the quick preset round 0
+is the pipeline's run. Each later round improves the data one of two ways and retrains every model
+from scratch on everything collected so far (round 0's validation frames stay the validation set
+of every round; every frame a round adds trains):
 
-* ``mix`` (the paper's way): the dominant failure of the last round picks a new strategy mix
-  (:func:`~e2e_course.evaluation.metrics.propose_mix`: more recovery frames when cars leave their lane,
-  more braking when they hit someone), and the expert records more frames with it;
-* ``dagger`` (Ross et al. 2011): each model drives, mixed with the expert at ``beta = 0.5^round``,
-  and the expert labels every frame the model visits (:class:`~e2e_course.drive.drivers.dagger.DaggerDriver`).
+* ``mix`` (the paper's way): the last round's failures, level by level, choose the strategy mix
+  and the collection conditions of the next (:mod:`~e2e_course.experiments.next_round`: rear-ends
+  -> braking in dense traffic, departures on curves -> recovery on tight curves, ...), and the
+  expert records more frames with them;
+* ``dagger`` (Ross et al. 2011): each model drives several episodes on their own seeds in the
+  conditions of the levels it failed on, mixed with the expert at ``beta = 0.5^round``, and the
+  expert labels every frame it visits (:mod:`~e2e_course.experiments.dagger`, batched).
 
-Each round's data, checkpoints and metrics stay under ``out/iterations`` (a folder named after
-the levels and models when they are not the default ones), so the run resumes; round 0's scores
-are the pipeline's own evaluations (``out/eval``).
+Each round's data, checkpoints and metrics stay under ``out/iterations`` (a folder named after the
+levels and models when they are not the default ones), so the run resumes, and a finished run
+writes nothing when it runs again. ``fig9.json`` and ``report.md`` give each round per level and
+pooled, with 95 % intervals, the last round against round 0 paired per level, and each round's notes.
 """
 from __future__ import annotations
 
+import io
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..data.dataset import DatasetError, read_manifest
-from ..drive.backends import make_backend
-from ..drive.drivers.dagger import DaggerDriver, beta_schedule
-from ..drive.drivers.expert import ExpertDriver
-from ..drive.drivers.model import ModelDriver
-from ..drive.loop import StopWhen, run_episode
+from ..drive.drivers.dagger import beta_schedule
+from ..drive.lockstep import check_count
+from ..errors import CourseError
 from ..evaluation.benchmark import model_spec, run_suite
-from ..evaluation.metrics import EvalConfig, propose_mix
-from ..evaluation.stats import Bootstrap, summarise
-from ..files import atomic_write_json, atomic_write_text
+from ..evaluation.metrics import EvalConfig
+from ..evaluation.stats import Bootstrap, Interval, compare_runs, summarise
+from ..files import atomic_write_bytes
 from ..learn.train import TrainConfig
 from ..learn.train_one import train_one
-from ..presets import DEFAULT_MIX, DEFAULT_VIEW, Preset, get_preset
-from ..record.collect import collect
+from ..presets import COURSE_ONLY, DAGGER_MIN_ROLLOUTS, DEFAULT_MIX, DEFAULT_VIEW, MAX_ITERATIONS, Preset, get_preset
+from ..record.collect import collect, frames_in
 from ..record.config import CollectConfig
-from ..record.recorder import DatasetRecorder
-from ..report.figures import display_name, plot_iterations, pyplot
-from ..sim.scenarios import DAGGER_SEED_BASE, MIX_SEED_BASE, level_names
+from ..report.figures import display_name, plot_iterations, plot_iterations_by_level, pyplot
+from ..sim.scenarios import DAGGER_SEED_BASE, MIX_SEED_BASE, SIMULATION_HZ, LevelError, level_names
+from .dagger import DaggerPlan, record_dagger
+from .next_round import dagger_levels, failures_by_level, next_mix_round
 
 WAYS = ("mix", "dagger")
 DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")
+ROUND_BOOTSTRAP = Bootstrap()
+
+
+class IterationError(CourseError, ValueError):
+    """A number of rounds, a way or a level that Fig. 9's iterations do not know."""
+
+
+def check_ways(ways) -> tuple:
+    """``ways`` ("mix,dagger" or a sequence) as a tuple, each one of :data:`WAYS`."""
+    names = tuple(w.strip() for w in ways.split(",") if w.strip()) if isinstance(ways, str) else tuple(ways)
+    bad = [w for w in names if w not in WAYS]
+    if bad or not names:
+        raise IterationError(f"--ways: unknown way {bad[0] if bad else ways!r}; expected some of {', '.join(WAYS)}")
+    return names
+
+
+def check_levels(levels) -> str:
+    """``levels`` checked (a suite name or a comma list of levels), as given."""
+    try:
+        level_names(levels)
+    except LevelError as exc:
+        raise IterationError(f"--iteration-levels: {exc}") from None
+    return levels if isinstance(levels, str) else ",".join(levels)
 
 
 @dataclass(frozen=True)
 class IterationConfig:
     """Fig. 9's rounds: ``rounds`` of each of ``ways``, scored on ``levels`` (notebook 04).
 
-    ``preset`` sizes each round's recording, training and evaluation; ``seed`` is the training
-    seed; ``workers`` evaluation processes run the suites."""
+    ``preset`` sizes each round's recording, training and evaluation (and round 0, its
+    ``first_run_frames``); ``seed`` is the training seed; ``workers`` evaluation processes run the
+    suites; ``batch``: DAgger episodes driven side by side (None: chosen from the model's cost)."""
 
     rounds: int = 3
     ways: tuple = WAYS
@@ -59,6 +90,14 @@ class IterationConfig:
     view: str = DEFAULT_VIEW
     workers: int = 1
     progress: bool = True
+    batch: int | None = None
+
+    def __post_init__(self):
+        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or not 0 <= self.rounds <= MAX_ITERATIONS:
+            raise IterationError(f"--iterations must be a whole number from 0 to {MAX_ITERATIONS}, got {self.rounds!r}")
+        object.__setattr__(self, "ways", check_ways(self.ways))
+        object.__setattr__(self, "levels", check_levels(self.levels))
+        check_count(self.batch, "batch")
 
     @property
     def sizes(self) -> Preset:
@@ -69,50 +108,22 @@ class IterationConfig:
                                       progress=self.progress)
 
 
-def pooled(suite: dict, driver: str) -> dict:
-    """All of a driver's episodes over the suite's levels, as one evaluation result."""
-    rows = [e for res in suite["levels"].values() for e in res["drivers"][driver]["per_episode"]]
-    return {"per_episode": rows, "collisions": sum(e["collisions"] for e in rows),
-            "lane_departures": sum(e["lane_departures"] for e in rows)}
-
-
-def round_point(suite: dict, driver: str) -> dict:
-    """Mean time to failure and autonomy, with 95 % intervals, over every episode of the round."""
-    s = summarise(pooled(suite, driver), ROUND_BOOTSTRAP)
+def round_point(suite: dict, driver: str, level: str | None = None) -> dict:
+    """Mean time to failure and autonomy, with 95 % intervals, over the round's episodes on
+    ``level`` (None: every level of the suite, pooled)."""
+    levels = [level] if level else list(suite["levels"])
+    rows = [e for name in levels for e in suite["levels"][name]["drivers"][driver]["per_episode"]]
+    s = summarise({"per_episode": rows}, ROUND_BOOTSTRAP)
     return {"ttf": s["mean_time_to_failure_s"], "autonomy": s["autonomy_percent"]}
-
-
-def dagger_rollouts(out, checkpoint, frames: int, beta: float, seed: int, preset, view: str, progress: bool):
-    """Record ``frames`` frames of the model driving (expert with probability ``beta``), every frame
-    labelled by the expert and tagged ``dagger``; resumes what ``out`` holds."""
-    backend = make_backend("highway", scenario={"vehicles_count": preset.vehicles_count}, view=view)
-    recorder = DatasetRecorder(out, backend.frame_shape, backend.name, backend.fps,
-                               extra={"view": view, "driver": "dagger", "beta": beta, "model": str(checkpoint),
-                                      "label_mode": "the expert labels every frame the model visits"})
-    driver = DaggerDriver(ModelDriver(checkpoint), ExpertDriver(mix="100,0,0"), beta, seed)
-    episode, next_seed = recorder.next_episode, seed + recorder.next_episode
-    try:
-        while recorder.frames_recorded < frames:
-            enough = StopWhen(lambda: recorder.frames_recorded >= frames)
-            run_episode(backend, driver, [recorder, enough], seed=next_seed, episode=episode,
-                        duration=preset.episode_seconds, on_failure="reset")
-            episode, next_seed = episode + 1, next_seed + 1
-    finally:
-        recorder.close()
-        backend.close()
-    return out
-
-
-ROUND_BOOTSTRAP = Bootstrap()
 
 
 def _evaluate(models: dict, out: Path, config: IterationConfig, log) -> dict:
     return run_suite({k: model_spec(c) for k, c in models.items()}, config.evaluation(), out, log)
 
 
-def _train(data, kind, run_dir, config: IterationConfig, log) -> str:
-    """Train on round 0's data (split and capped as the pipeline did, so every round validates on
-    the same frames) plus every frame the rounds added (all of them train)."""
+def _train(data: list, kind, run_dir, config: IterationConfig, log) -> str:
+    """Train on round 0's data (split and capped as round 0 was, so every round validates on the
+    same frames) plus every frame the rounds added (all of them train)."""
     train = TrainConfig.from_preset(config.sizes, model=kind, seed=config.seed, split_folders=1)
     return train_one(data, run_dir, train, config.progress, log)["checkpoint"]
 
@@ -126,82 +137,212 @@ def iterations_folder(out: Path, levels, models) -> Path:
     return out / f"iterations-{'+'.join(names)}-{'+'.join(models)}"
 
 
-def _check_mix(data: Path, mix: dict) -> None:
-    """A round's data must have been recorded with the mix this round asks for."""
-    if (data / "manifest.json").is_file():
-        recorded = read_manifest(data).get("settings", {}).get("mix")
-        if recorded is not None and recorded != mix:
-            raise DatasetError(f"{data}: was recorded with mix {recorded}, this round asks for {mix}; "
-                               "remove the folder to record the round again")
+def _collect_once(data: Path, config: CollectConfig) -> None:
+    """Record ``config`` into ``data`` unless it holds its frames already (then nothing is touched)."""
+    if frames_in(data) < config.frames:
+        collect(data, config)
 
 
-def mix_round(root: Path, r: int, mix: dict, base_data, models: list, config: IterationConfig, log):
-    """One round of the paper's way: collect with ``mix``, retrain every model on all data so far."""
-    _check_mix(root / f"round-{r}" / "data", mix)
+def first_run(out: Path, root: Path, base_models: dict, config: IterationConfig, log) -> tuple[dict, Path, dict]:
+    """Round 0: (models, the data later rounds add to, its evaluation). With the preset's
+    ``first_run_frames`` a first recording (the course only, the default mix) trained in
+    ``root/round-0``; else the pipeline's models and data (``base_models``, ``out/data``, ``out/eval``)."""
+    sizes = config.sizes
+    if sizes.first_run_frames is None:
+        log(f"      round 0: the pipeline's models on {config.levels}")
+        return dict(base_models), out / "data", _evaluate(base_models, out, config, log)
+    data = root / "round-0" / "data"
+    log(f"      round 0: a first run, {sizes.first_run_frames} frames on the course with the default mix")
+    _collect_once(data, CollectConfig.from_preset(sizes, frames=sizes.first_run_frames, conditions=COURSE_ONLY,
+                                                  mix=dict(DEFAULT_MIX), seed=config.seed, view=config.view,
+                                                  progress=config.progress))
+    models = {k: _train([data], k, root / "round-0" / k, config, log) for k in base_models}
+    return models, data, _evaluate(models, root / "round-0", config, log)
+
+
+def round0_note(config: IterationConfig) -> str:
+    sizes = config.sizes
+    if sizes.first_run_frames is None:
+        return "round 0: the pipeline's run (its data and models)"
+    return (f"round 0: a first run, {sizes.first_run_frames} frames recorded on the course alone with the "
+            f"default mix {DEFAULT_MIX} (a third of the {sizes.name} preset's {sizes.collect_frames}), "
+            "before any failure was seen")
+
+
+def _check_round(data: Path, mix: dict, conditions: tuple) -> None:
+    """A round's data must have been recorded with the mix and conditions this round asks for."""
+    path = data / "manifest.json"
+    if not path.is_file():
+        return
+    manifest = json.loads(path.read_text())
+    recorded_mix = manifest.get("settings", {}).get("mix")
+    recorded = [e.get("condition") for e in manifest["episodes"]]
+    if recorded_mix not in (None, mix) or recorded != [conditions[i % len(conditions)] for i in range(len(recorded))]:
+        raise IterationError(f"{data}: was recorded with mix {recorded_mix} in conditions "
+                             f"{', '.join(map(str, dict.fromkeys(recorded)))}, this round asks for {mix} in "
+                             f"{', '.join(conditions)}; remove the folder to record the round again")
+
+
+def mix_round(root: Path, r: int, choice, base_data, models: list, config: IterationConfig, log) -> dict:
+    """One round of the paper's way: collect with ``choice`` (its mix and conditions), retrain
+    every model on all data so far."""
+    data = root / f"round-{r}" / "data"
+    _check_round(data, choice.mix, choice.conditions)
     frames = config.sizes.collect_frames // 2
-    log(f"      mix round {r}: collect {frames} frames with mix {mix}")
-    collect(root / f"round-{r}" / "data", CollectConfig.from_preset(
-        config.sizes, frames=frames, seed=MIX_SEED_BASE * r, mix=mix, view=config.view, progress=config.progress))
-    data = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
-    return {k: _train(data, k, root / f"round-{r}" / k, config, log) for k in models}
+    log(f"      mix round {r}: collect {frames} frames with mix {choice.mix} in {', '.join(choice.conditions)}")
+    _collect_once(data, CollectConfig.from_preset(
+        config.sizes, frames=frames, seed=MIX_SEED_BASE * r, mix=choice.mix, conditions=choice.conditions,
+        view=config.view, progress=config.progress))
+    every = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
+    return {k: _train(every, k, root / f"round-{r}" / k, config, log) for k in models}
 
 
-def dagger_round(root: Path, r: int, previous: dict, base_data, config: IterationConfig, log):
-    """One DAgger round: each model's rollouts labelled by the expert, aggregated, retrained."""
-    out = {}
-    for kind, ckpt in previous.items():
-        beta = beta_schedule(r)
-        log(f"      dagger round {r}: {kind} drives (beta {beta:g}), the expert labels")
-        dagger_rollouts(root / f"round-{r}" / f"{kind}-data", ckpt, config.sizes.collect_steps // 2, beta,
-                        DAGGER_SEED_BASE + 1000 * (r - 1), config.sizes, config.view, config.progress)
-        data = [base_data] + [root / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
-        out[kind] = _train(data, kind, root / f"round-{r}" / kind, config, log)
-    return out
+def run_mix(root: Path, round0: tuple, config: IterationConfig, notes: list, log) -> list:
+    """Every mix round after ``round0`` (models, data, suite); returns each round's suite, round 0's first."""
+    models0, base, suite = round0
+    mix, suites = dict(DEFAULT_MIX), [suite]
+    for r in range(1, config.rounds + 1):
+        choice = next_mix_round(failures_by_level(suites[-1], models0), mix, COURSE_ONLY)
+        notes.append(f"mix round {r}: from round {r - 1}'s failures, {choice.why}; mix {choice.mix}")
+        models = mix_round(root / "mix", r, choice, base, list(models0), config, log)
+        suites.append(_evaluate(models, root / "mix" / f"round-{r}", config, log))
+        mix = choice.mix
+    return suites
+
+
+def dagger_plan(checkpoint: str, failures: dict, r: int, config: IterationConfig) -> DaggerPlan:
+    """Round ``r``'s rollouts for one model: half the preset's recording, in at least
+    ``DAGGER_MIN_ROLLOUTS`` episodes of the preset's episode length at most, on the levels it failed on."""
+    sizes = config.sizes
+    frames = sizes.collect_steps // 2
+    rollouts = max(DAGGER_MIN_ROLLOUTS, math.ceil(frames / (sizes.episode_seconds * SIMULATION_HZ)))
+    return DaggerPlan(checkpoint, dagger_levels(failures, rollouts), frames / (rollouts * SIMULATION_HZ),
+                      beta_schedule(r), DAGGER_SEED_BASE + 1000 * (r - 1), sizes.vehicles_count, config.view,
+                      config.batch)
+
+
+def run_dagger(root: Path, round0: tuple, config: IterationConfig, notes: list, log) -> list:
+    """Every DAgger round after ``round0``; returns each round's suite, round 0's first."""
+    models, base, suite = round0
+    suites = [suite]
+    for r in range(1, config.rounds + 1):
+        trained = {}
+        for kind, ckpt in models.items():
+            plan = dagger_plan(ckpt, failures_by_level(suites[-1], [kind]), r, config)
+            seeds = [s for level in plan.seeds().values() for s in level]
+            notes.append(f"dagger round {r}, {display_name(kind)}: beta {plan.beta:g} ({plan.schedule}: the expert's "
+                         f"controls run on that share of steps, the model's on the rest; the expert labels every "
+                         f"frame); {len(seeds)} rollouts of {plan.seconds:g} s on seeds {seeds[0]}-{seeds[-1]}, "
+                         f"per level {plan.levels} (where round {r - 1}'s model failed)")
+            log(f"      dagger round {r}: {kind} drives (beta {plan.beta:g}) on {plan.levels}, the expert labels")
+            record_dagger(root / "dagger" / f"round-{r}" / f"{kind}-data", plan)
+            every = [base] + [root / "dagger" / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
+            trained[kind] = _train(every, kind, root / "dagger" / f"round-{r}" / kind, config, log)
+        models = trained
+        suites.append(_evaluate(models, root / "dagger" / f"round-{r}", config, log))
+    return suites
 
 
 def run_iterations(out, base_models: dict, config: IterationConfig = IterationConfig(), log=print) -> dict:
-    """Fig. 9 for both ways: ``base_models`` (kind -> round-0 checkpoint, trained on ``out/data``)."""
-    out, levels = Path(out), config.levels
-    root, base = iterations_folder(out, levels, base_models), out / "data"
+    """Fig. 9 for ``config.ways``: ``base_models`` (kind -> the pipeline's checkpoint, trained on
+    ``out/data``) are round 0 at a preset without ``first_run_frames``; at one with it only their
+    kinds are read and round 0 is a first run (:func:`first_run`)."""
+    out = Path(out)
+    root = iterations_folder(out, config.levels, base_models)
     root.mkdir(parents=True, exist_ok=True)
-    log(f"      round 0: the pipeline's models on {levels}")
-    suite0 = _evaluate(base_models, out, config, log)   # shares out/eval
-    history = {(w, k): [round_point(suite0, k)] for w in config.ways for k in base_models}
-    notes = []
-    mix, models, suite = dict(DEFAULT_MIX), dict(base_models), suite0
-    for r in range(1, config.rounds + 1) if "mix" in config.ways else ():
-        failures = {"collisions": sum(pooled(suite, k)["collisions"] for k in models),
-                    "lane_departures": sum(pooled(suite, k)["lane_departures"] for k in models)}
-        mix, why = propose_mix(failures, mix)
-        notes.append(f"mix round {r}: {why}")
-        models = mix_round(root / "mix", r, mix, base, list(base_models), config, log)
-        suite = _evaluate(models, root / "mix" / f"round-{r}", config, log)
-        for k in models:
-            history[("mix", k)].append(round_point(suite, k))
-    models = dict(base_models)
-    for r in range(1, config.rounds + 1) if "dagger" in config.ways else ():
-        models = dagger_round(root / "dagger", r, models, base, config, log)
-        suite = _evaluate(models, root / "dagger" / f"round-{r}", config, log)
-        for k in models:
-            history[("dagger", k)].append(round_point(suite, k))
-    return write_fig9(root, history, notes, levels, config.sizes)
+    round0 = first_run(out, root, base_models, config, log)
+    notes = [round0_note(config)]
+    runners = {"mix": run_mix, "dagger": run_dagger}
+    suites = {way: runners[way](root, round0, config, notes, log) for way in config.ways}
+    return write_fig9(root, suites, list(base_models), notes, config)
 
 
-def write_fig9(root: Path, history: dict, notes: list, levels, preset) -> dict:
-    """Fig. 9 over rounds as a PNG, a JSON of the intervals and a short Markdown page."""
-    fig = plot_iterations(history, levels=",".join(level_names(levels)), episode_s=preset.eval_seconds)
-    fig.savefig(root / "fig9.png", dpi=90)
-    pyplot().close(fig)
-    data = {f"{w}/{k}": [{m: p[m].to_dict() for m in p} for p in pts] for (w, k), pts in history.items()}
-    atomic_write_json(root / "fig9.json", {"levels": levels, "preset": preset.name, "rounds": data, "notes": notes,
-                                           "bootstrap": ROUND_BOOTSTRAP.to_dict()})
-    lines = [f"# Fig. 9 over data iterations ({preset.name} preset; levels {levels})", "", "![fig9](fig9.png)", "",
-             "| way | model | " + " | ".join(f"round {i}" for i in range(max(len(v) for v in history.values()))) + " |",
-             "|---|---|" + "---|" * max(len(v) for v in history.values())]
-    for (w, k), pts in history.items():
-        lines.append(f"| {w} | {display_name(k)} | " + " | ".join(
-            f"TTF {p['ttf']}, autonomy {p['autonomy']}" for p in pts) + " |")
-    lines += ["", "Mean time to first failure and autonomy over every episode of the levels, 95 % intervals."]
-    lines += [""] + [f"- {n}" for n in notes]
-    atomic_write_text(root / "report.md", "\n".join(lines) + "\n")
+# -- Fig. 9: the figure, its JSON and its page -------------------------------------------------------
+def fig9_data(suites: dict, kinds: list, config: IterationConfig) -> dict:
+    """Each way and model's rounds, pooled and per level, and the last round against round 0 paired
+    on each level (time to failure and autonomy per episode, with intervals), as JSON."""
+    levels = level_names(config.levels)
+    pooled, per_level, paired = {}, {}, {}
+    for way, rounds in suites.items():
+        for k in kinds:
+            key = f"{way}/{k}"
+            pooled[key] = [_as_dict(round_point(s, k)) for s in rounds]
+            per_level[key] = {lv: [_as_dict(round_point(s, k, lv)) for s in rounds] for lv in levels}
+            if len(rounds) > 1:
+                paired[key] = {lv: _paired(rounds[0], rounds[-1], lv, k, len(rounds) - 1) for lv in levels}
+    sizes = config.sizes
+    return {"levels": config.levels, "preset": sizes.name, "rounds": pooled, "per_level": per_level,
+            "last_vs_round0": paired, "episodes_per_level": sizes.eval_episodes, "episode_seconds": sizes.eval_seconds,
+            "bootstrap": ROUND_BOOTSTRAP.to_dict()}
+
+
+def _as_dict(point: dict) -> dict:
+    return {m: iv.to_dict() for m, iv in point.items()}
+
+
+def _paired(first: dict, last: dict, level: str, kind: str, r: int) -> dict:
+    a, b = (s["levels"][level]["drivers"][kind] for s in (first, last))
+    c = compare_runs({**a, "level": level}, {**b, "level": level}, name_a="round 0", name_b=f"round {r}",
+                     bootstrap=ROUND_BOOTSTRAP)
+    return {"round": r, **{m: {"difference": d.difference.to_dict(), "verdict": d.verdict}
+                           for m, d in (("ttf", c.differences["time_to_failure_s"]),
+                                        ("autonomy", c.differences["autonomy_percent"]))}}
+
+
+def write_if_changed(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically unless it already holds exactly that (a finished run
+    that runs again leaves every file as it was)."""
+    if not (path.is_file() and path.read_bytes() == data):
+        atomic_write_bytes(path, lambda f: f.write(data))
+
+
+def write_fig9(root: Path, suites: dict, kinds: list, notes: list, config: IterationConfig) -> dict:
+    """Fig. 9 over rounds: ``fig9.png`` (pooled), ``fig9-levels.png`` (per level), ``fig9.json`` and
+    ``report.md``; returns the JSON."""
+    data = {**fig9_data(suites, kinds, config), "notes": notes}
+    history = {tuple(key.split("/")): pts for key, pts in _intervals(data["rounds"]).items()}
+    per_level = {tuple(key.split("/")): {lv: pts for lv, pts in _intervals(levels).items()}
+                 for key, levels in data["per_level"].items()}
+    for name, fig in (("fig9.png", plot_iterations(history, levels=data["levels"], episode_s=data["episode_seconds"])),
+                      ("fig9-levels.png", plot_iterations_by_level(per_level, episode_s=data["episode_seconds"]))):
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=90, metadata={"Software": None})
+        pyplot().close(fig)
+        write_if_changed(root / name, buffer.getvalue())
+    write_if_changed(root / "fig9.json", (json.dumps(data, indent=1) + "\n").encode())
+    write_if_changed(root / "report.md", fig9_page(data).encode())
     return json.loads((root / "fig9.json").read_text())
+
+
+def _intervals(series: dict) -> dict:
+    return {k: [{m: Interval.from_dict(p[m]) for m in p} for p in pts] for k, pts in series.items()}
+
+
+def _cells(points: list) -> str:
+    return " | ".join(f"TTF {p['ttf']}, autonomy {p['autonomy']}" for p in points)
+
+
+def fig9_page(data: dict) -> str:
+    """``report.md``: the pooled and per-level tables, the paired last-round differences, the notes."""
+    pts = _intervals(data["rounds"])
+    n = max(len(v) for v in pts.values())
+    head = " | ".join(f"round {i}" for i in range(n))
+    lines = [f"# Fig. 9 over data iterations ({data['preset']} preset; levels {data['levels']})", "",
+             "![fig9](fig9.png)", "", "![fig9 per level](fig9-levels.png)", "",
+             f"Mean time to first failure and autonomy, 95 % intervals over episodes ({data['episodes_per_level']} "
+             f"episodes of {data['episode_seconds']:g} s per level and round).", "",
+             "## Every level pooled", "", f"| way | model | {head} |", "|---|---|" + "---|" * n]
+    lines += [f"| {w} | {display_name(k)} | {_cells(p)} |" for (w, k), p in
+              ((tuple(key.split('/')), p) for key, p in pts.items())]
+    lines += ["", "## Per level", "", f"| way | model | level | {head} |", "|---|---|---|" + "---|" * n]
+    for key, levels in data["per_level"].items():
+        w, k = key.split("/")
+        lines += [f"| {w} | {display_name(k)} | {lv} | {_cells(p)} |" for lv, p in _intervals(levels).items()]
+    if data["last_vs_round0"]:
+        lines += ["", "## The last round against round 0, paired on the same seeds", "",
+                  "| way | model | level | time to failure | autonomy |", "|---|---|---|---|---|"]
+        for key, levels in data["last_vs_round0"].items():
+            w, k = key.split("/")
+            lines += [f"| {w} | {display_name(k)} | {lv} | {d['ttf']['verdict']} | {d['autonomy']['verdict']} |"
+                      for lv, d in levels.items()]
+    return "\n".join(lines + ["", "## Notes", ""] + [f"- {note}" for note in data["notes"]]) + "\n"

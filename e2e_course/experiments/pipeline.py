@@ -107,6 +107,7 @@ def diagnostics(data, training: dict, preset, seed: int) -> dict:
 def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(), log=print) -> dict:
     """Run (or resume) every stage; returns the combined results and writes ``out/report.md``."""
     sizes, out, view, seed = config.sizes, Path(out), config.view, config.seed
+    iteration = config.iteration() if config.iterations else None     # its rounds, ways and levels checked first
     claim_run_folder(out, sizes)
     log(f"[1/5] collect {sizes.collect_frames} expert frames ({view} view) -> {shown(out / 'data')}")
     recorded = collect(out / "data", CollectConfig.from_preset(sizes, seed=seed, view=view, workers=config.workers,
@@ -137,10 +138,10 @@ def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(),
             "cap": evaluation.cap, "baseline_val_loss": baseline_val_loss(open_dataset(out / "data"), sizes, seed)}
     report = write_report(out, info, training, suite, diag, notes, labels)
     log(f"      {shown(report)}")
-    if config.iterations:
-        log(f"[+] Fig. 9 over {config.iterations} rounds of data iteration ({', '.join(config.ways)})")
+    if iteration is not None:
+        log(f"[+] Fig. 9 over {config.iterations} rounds of data iteration ({', '.join(iteration.ways)})")
         base = {k: t["checkpoint"] for k, t in training.items() if k != "vgg19"}
-        combined["iterations"] = run_iterations(out, base, config.iteration(), log)
+        combined["iterations"] = run_iterations(out, base, iteration, log)
         log(f"      {shown(out)}/iterations*/report.md")
     return combined
 

@@ -17,6 +17,7 @@ Recording again into the same folder resumes the same dataset.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from contextlib import contextmanager
@@ -80,6 +81,8 @@ def write_manifest(root: Path, manifest: dict) -> None:
     atomic_write_json(root / MANIFEST, manifest)
 
 
+_WRITES = itertools.count()   # in file names: recorders of lanes driven side by side share a process
+
 # -- frames in memory, then on disk -------------------------------------------------------------
 class FrameBuffer:
     """Frames, labels and metadata rows of the last flush interval."""
@@ -108,7 +111,7 @@ def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.n
     """The .npy files of one chunk shard, each atomic; returns its manifest entry (with the
     arrays as written under ``"arrays"``, which :func:`write_shard` merges without reading them back).
     The name carries the process id: several workers write chunks into one folder."""
-    name = f"chunk-{time.time_ns():x}-{os.getpid():x}"
+    name = f"chunk-{time.time_ns():x}-{os.getpid():x}-{next(_WRITES):x}"
     paths = shard_paths(root, name, encoding)
     arrays = {"frames": frames, "controls": controls, "meta": meta}
     if encoding == "png":
@@ -122,7 +125,7 @@ def write_chunk(root: Path, frames: np.ndarray, controls: np.ndarray, meta: np.n
 def write_shard(root: Path, encoding: str, chunks: list[dict], number: int) -> dict:
     """The files of one shard merging ``chunks`` (their arrays, else read from disk); its manifest entry."""
     parts = [shard_paths(root, c["name"], encoding) for c in chunks]
-    name = f"shard-{number:05d}-{time.time_ns():x}-{os.getpid():x}"
+    name = f"shard-{number:05d}-{time.time_ns():x}-{os.getpid():x}-{next(_WRITES):x}"
     out = shard_paths(root, name, encoding)
     for key in out:
         pieces = [c["arrays"][key] if "arrays" in c else np.load(p[key], allow_pickle=False)
@@ -254,6 +257,8 @@ class DatasetRecorder(Observer):
         self._chunks: list[dict] = []
         self._episode: dict | None = None
         self.episode_tags: dict = {}       # noted in each new episode's record (collect: its condition)
+        self.first_episode = 0             # added to the loop's episode numbers (a resumed lockstep recording)
+        self._fps = fps
         self._step, self.new_frames, self._failed = 0, 0, False
         self.frames_wanted: int | None = None     # frames this recording still means to write (disk-full message)
 
@@ -286,10 +291,20 @@ class DatasetRecorder(Observer):
         return self.manifest["counts"]["frames"] + len(self.buffer)
 
     # -- observer hooks ---------------------------------------------------------------
+    def lane(self) -> DatasetRecorder:
+        """A recorder of another episode driven at the same time (:mod:`~e2e_course.drive.lockstep`):
+        its own buffer and episode, committing to the same dataset beside this one (whose writer
+        lock covers it), with the same settings, tags and episode numbering."""
+        twin = DatasetRecorder(self.root, self.frame_shape, self.manifest["backend"], self._fps, extra=self.extra,
+                               frame_encoding=frame_encoding(self.manifest), shared=True)
+        twin.flush_every, twin.episode_tags, twin.first_episode = self.flush_every, self.episode_tags, self.first_episode
+        twin.frames_wanted = self.frames_wanted
+        return twin
+
     def episode_start(self, summary, obs) -> None:
         if obs.frame.shape != self.frame_shape:
             raise DatasetError(f"backend frame {obs.frame.shape} does not match recorder {self.frame_shape}")
-        self.start_episode(int(summary.episode), summary.seed, self.episode_tags)
+        self.start_episode(self.first_episode + int(summary.episode), summary.seed, self.episode_tags)
 
     def start_episode(self, episode: int, seed, tags: dict) -> None:
         self._episode = {"episode": episode, "seed": seed, "frames": 0,

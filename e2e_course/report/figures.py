@@ -184,6 +184,25 @@ def plot_iterations(rounds: dict, axes=None, levels: str = "", episode_s: float 
     return axes[0].figure
 
 
+def plot_iterations_by_level(per_level: dict, episode_s: float | None = None):
+    """Fig. 9 level by level: a row per level (mean time to failure, autonomy), a line per way and
+    model with its 95 % interval band (notebook 04). ``per_level``: (way, model) -> {level: list of
+    per-round ``{"ttf": Interval, "autonomy": Interval}``}."""
+    plt = pyplot()
+    levels = list(dict.fromkeys(lv for series in per_level.values() for lv in series))
+    fig, axes = plt.subplots(len(levels), 2, figsize=(12, 2.6 * len(levels) + 0.6), squeeze=False,
+                             layout="constrained")
+    for row, level in zip(axes, levels):
+        plot_iterations({key: series[level] for key, series in per_level.items() if level in series}, row,
+                        episode_s=episode_s)
+        for ax in row:
+            ax.set_title(f"{level}: {ax.get_title()}", fontsize=9)
+        if row is not axes[0]:
+            row[-1].get_legend().remove()
+    fig.suptitle("Fig. 9 over data iterations, level by level; 95 % intervals over episodes", fontsize=10)
+    return fig
+
+
 def plot_steering_bias(diagnostics: dict, labels: dict | None = None, axes=None):
     """Predicted against labelled steering on held-out frames, and the means on straight stretches."""
     plt = pyplot()

@@ -184,6 +184,10 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              {"vehicles_count": 30, "traffic_speed": [14.0, 22.0], "cut_in_rate": 4.0}),
     Scenario("tight curves", "collect", "tighter arcs (radii 300-450 m) and S-bends",
              {"curve_radius_scale": 0.5, "s_bends": True}),
+    Scenario("dusk", "collect", "dusk light and shadows across the road (the dashcam's light)",
+             {"lighting": "dusk", "shadows": 0.5}),
+    Scenario("narrow lanes", "collect", "lanes of 3 m, a metre narrower than the course's",
+             {"lane_width": 3.0}),
     *_levels(
         ("cruise", "the course as collected: curved 4-lane highway (radii 600-900 m), the preset's traffic", {}),
         ("traffic", "denser and slower traffic (35 cars at 14-20 m/s); neighbours cut in ahead 4 times a minute",

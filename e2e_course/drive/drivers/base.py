@@ -56,6 +56,16 @@ class Driver:
         version (a model's one forward for all)."""
         return [self.act(o) for o in observations]
 
+    def batch_partner(self) -> Driver | None:
+        """A ``shares_episodes`` driver whose decision this one builds on (DAgger's model): the
+        lockstep runner asks it once for every lane (one batched forward), then each lane's copy of
+        this driver :meth:`act_after` it. None: this driver decides alone."""
+        return None
+
+    def act_after(self, obs: Observation, partner: DriverOutput) -> DriverOutput:
+        """This driver's decision given its :meth:`batch_partner`'s decision ``partner`` on ``obs``."""
+        raise NotImplementedError
+
 
 class ConstantDriver(Driver):
     """Always the same controls: the evaluation baseline that shows what "no skill" scores.

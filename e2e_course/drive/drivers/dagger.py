@@ -39,12 +39,21 @@ class DaggerDriver(Driver):
             self.rng = np.random.default_rng([seed, 11])
 
     def act(self, obs) -> DriverOutput:
+        return self.act_after(obs, self.model.act(obs))
+
+    def batch_partner(self) -> Driver:
+        """The model: episodes driven side by side share its one batched forward; each keeps its own
+        expert and draws (:func:`~e2e_course.drive.lockstep.run_lockstep`)."""
+        return self.model
+
+    def act_after(self, obs, partner: DriverOutput) -> DriverOutput:
+        """The step given the model's decision ``partner`` on ``obs``: the expert's controls with
+        probability ``beta``, else the model's; the expert's label either way."""
         expert = self.expert.act(obs)          # keeps the expert's own state (segments, throttle) going
-        model = self.model.act(obs)
-        if model.stop:                          # a NaN prediction: brake and end, as in evaluation
-            return model
+        if partner.stop:                        # a NaN prediction: brake and end, as in evaluation
+            return partner
         label = Controls.clipped(self.expert.lateral_law(obs.status), expert.controls.throttle)
         use_expert = self.rng.random() < self.beta
         self.steps += 1
         self.expert_steps += int(use_expert)
-        return DriverOutput(expert.controls if use_expert else model.controls, strategy="dagger", label=label)
+        return DriverOutput(expert.controls if use_expert else partner.controls, strategy="dagger", label=label)
