@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from e2e_course.evaluation.stats import Interval, with_intervals
-from e2e_course.report.figures import failures_per_hour, plot_iterations, plot_suite
+from e2e_course.report.figures import failures_per_hour, plot_iterations, plot_iterations_by_level, plot_suite
 
 
 def result(failures, seconds=90.0):
@@ -44,3 +44,16 @@ def test_fig9_states_its_pooled_levels_and_episode_cap():
     assert "cruise, traffic" in fig._suptitle.get_text() and "pooled" in fig._suptitle.get_text()
     assert "30 s episode" in fig.axes[0].get_title() and fig.axes[0].get_ylabel() and fig.axes[1].get_ylabel()
     assert any(np.allclose(line.get_ydata(), 30) for line in fig.axes[0].lines)     # the cap, drawn
+
+
+def test_fig9_level_by_level_draws_a_row_per_level_with_interval_bands():
+    iv, low = Interval(50.0, 40.0, 60.0, 0.95, 6, "s"), Interval(20.0, 10.0, 30.0, 0.95, 6, "s")
+    per_level = {("mix", "pilotnet"): {"cruise": [{"ttf": iv, "autonomy": iv}] * 2,
+                                       "traffic": [{"ttf": low, "autonomy": low}, {"ttf": iv, "autonomy": iv}]},
+                 ("dagger", "pilotnet"): {"cruise": [{"ttf": iv, "autonomy": iv}] * 2,
+                                          "traffic": [{"ttf": low, "autonomy": low}] * 2}}
+    fig = plot_iterations_by_level(per_level, episode_s=90)
+    assert len(fig.axes) == 4 and fig.axes[2].get_title().startswith("traffic: mean time to first failure")
+    assert list(fig.axes[2].lines[0].get_ydata()) == [20.0, 50.0]             # the traffic row's mix line
+    assert len(fig.axes[2].collections) == 2 and "level by level" in fig._suptitle.get_text()
+    assert fig.axes[1].get_legend() is not None and fig.axes[3].get_legend() is None
