@@ -70,14 +70,14 @@ def in_order(ds):
 
 
 def test_a_dagger_round_records_several_seeds_side_by_side_as_it_would_one_at_a_time(pilotnet, tmp_path):
-    plan = DaggerPlan(pilotnet, {"cruise": 2, "curves": 1}, seconds=2.0, beta=0.5, first_seed=5000, vehicles_count=6,
+    plan = DaggerPlan(pilotnet, {"cruise": 2, "curves": 2}, seconds=2.0, beta=0.5, first_seed=5000, vehicles_count=6,
                       batch=3)
     record_dagger(tmp_path / "lockstep", plan)
     record_dagger(tmp_path / "alone", replace(plan, batch=1))
     side, alone = open_dataset(tmp_path / "lockstep"), open_dataset(tmp_path / "alone")
-    assert side.manifest["seeds"] == [5000, 5001, 5002] and len(side) == 3 * 30
+    assert side.manifest["seeds"] == [5000, 5001, 5002, 5003] and len(side) == 4 * 30
     assert [(e["episode"], e["seed"], e["level"], e["frames"]) for e in side.manifest["episodes"]] == \
-        [(0, 5000, "cruise", 30), (1, 5001, "cruise", 30), (2, 5002, "curves", 30)]
+        [(0, 5000, "cruise", 30), (1, 5001, "cruise", 30), (2, 5002, "curves", 30), (3, 5003, "curves", 30)]
     assert set(side.strategies) == {"dagger"} and side.manifest["settings"]["beta_schedule"] == "beta = 0.5^round"
     assert side.manifest["settings"]["scenarios"]["curves"]["s_bends"] is True        # in the failing level's world
     (meta_s, labels_s, frames_s), (meta_a, labels_a, frames_a) = in_order(side), in_order(alone)
@@ -91,7 +91,7 @@ def test_a_dagger_round_records_several_seeds_side_by_side_as_it_would_one_at_a_
     diff = np.abs(frames_s.astype(int) - frames_a)
     assert diff.max() <= 1 and (diff > 0).mean() < 1e-3
     record_dagger(tmp_path / "lockstep", plan)                      # done: nothing driven or written again
-    assert len(open_dataset(tmp_path / "lockstep")) == 90
+    assert len(open_dataset(tmp_path / "lockstep")) == 120
 
 
 def test_a_stopped_dagger_round_resumes_with_the_seeds_it_has_not_recorded(pilotnet, tmp_path):

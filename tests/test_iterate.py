@@ -10,6 +10,7 @@ from e2e_course import presets
 from e2e_course.cli import main
 from e2e_course.data.dataset import open_dataset
 from e2e_course.experiments.iterations import IterationConfig, IterationError, mix_round, run_iterations
+from e2e_course.experiments.pipeline import PipelineConfig, run_pipeline
 from e2e_course.experiments.next_round import (ROUND_RULES, dagger_levels, next_mix_round, rule_for,
                                                 weighted_cycle)
 from e2e_course.learn.train import TrainConfig
@@ -151,3 +152,10 @@ def test_round0_is_a_first_run_in_the_iterations_folder(base, tmp_path):
     assert fig["notes"][0].startswith("round 0: a first run, 45 frames recorded on the course alone")
     assert presets.PRESETS["laptop"].first_run_frames == presets.PRESETS["laptop"].collect_frames // 3
     assert presets.PRESETS["quick"].first_run_frames is None
+
+
+def test_the_pipeline_checks_its_iterations_before_it_records_anything(tmp_path):
+    with pytest.raises(IterationError, match="--iteration-levels: unknown level 'moon'"):
+        run_pipeline(tmp_path / "run", PipelineConfig(preset="quick", iterations=1, iteration_levels="cruise,moon"),
+                     log=lambda m: None)
+    assert not (tmp_path / "run").exists()

@@ -82,7 +82,6 @@ def record_dagger(out, plan: DaggerPlan) -> Path:
     if not todo:
         return out
     model = ModelDriver(plan.checkpoint)
-    driver = DaggerDriver(model, ExpertDriver(mix="100,0,0"), plan.beta)
     recorder = None
     try:
         for level, seeds in todo.items():
@@ -92,9 +91,11 @@ def record_dagger(out, plan: DaggerPlan) -> Path:
                 recorder = recorder or DatasetRecorder(out, backends[0].frame_shape, backends[0].name,
                                                        backends[0].fps, extra=plan.settings())
                 recorder.episode_tags, recorder.first_episode = {"level": level}, next_episode(out)
-                lanes = plan.batch or auto_batch(model, backends[0].frame_shape, len(seeds))
+                lanes = min(plan.batch or auto_batch(model, backends[0].frame_shape, len(seeds)), len(seeds))
+                recorder.extra.setdefault("side_by_side", {})[level] = lanes      # episodes a step decided for
                 backends += [make_backend("highway", scenario=level_scenario(level, plan.vehicles_count, plan.seconds),
-                                          view=plan.view) for _ in range(min(lanes, len(seeds)) - 1)]
+                                          view=plan.view) for _ in range(lanes - 1)]
+                driver = DaggerDriver(model, ExpertDriver(mix="100,0,0"), plan.beta)   # no backend of another level held
                 run_lockstep(backends, driver, seeds, EpisodeRules(duration=plan.seconds, on_failure="reset"),
                              [recorder])
             finally:

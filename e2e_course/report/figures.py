@@ -192,12 +192,12 @@ def plot_iterations_by_level(per_level: dict, episode_s: float | None = None):
     levels = list(dict.fromkeys(lv for series in per_level.values() for lv in series))
     fig, axes = plt.subplots(len(levels), 2, figsize=(12, 2.6 * len(levels) + 0.6), squeeze=False,
                              layout="constrained")
-    for row, level in zip(axes, levels):
+    for i, (row, level) in enumerate(zip(axes, levels)):
         plot_iterations({key: series[level] for key, series in per_level.items() if level in series}, row,
                         episode_s=episode_s)
         for ax in row:
             ax.set_title(f"{level}: {ax.get_title()}", fontsize=9)
-        if row is not axes[0]:
+        if i > 0:                       # one legend, beside the first row
             row[-1].get_legend().remove()
     fig.suptitle("Fig. 9 over data iterations, level by level; 95 % intervals over episodes", fontsize=10)
     return fig
