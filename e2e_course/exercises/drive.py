@@ -100,7 +100,7 @@ def check_gain_prediction(prediction, difference, a: str = "pilotnet", b: str = 
 def check_dagger_round(beta, expert_steps, expert_labels, round_: int = 2, steps: int = 1000) -> bool:
     """Exercise 3: in DAgger round ``round_``, the probability that a step executes the expert's
     controls, about how many of ``steps`` steps that is, and how many of the ``steps`` recorded
-    frames carry the expert's label (``DaggerDriver`` and ``dagger_rollouts`` say)."""
+    frames carry the expert's label (``DaggerDriver`` and ``record_dagger`` say)."""
     from ..drive.drivers.dagger import beta_schedule
     b, n, k = number(beta), number(expert_steps), number(expert_labels)
     want = beta_schedule(round_)
@@ -115,7 +115,7 @@ def check_dagger_round(beta, expert_steps, expert_labels, round_: int = 2, steps
     if abs(n - want * steps) > 0.02 * steps:
         return not_yet(f"beta is the chance per step; how many of {steps} steps is that on average?")
     if abs(k - steps) > 0.5:
-        return not_yet("who labels a frame that the model drove? Read how dagger_rollouts labels the frames it "
+        return not_yet("who labels a frame that the model drove? Read how record_dagger labels the frames it "
                        "records (its manifest's label_mode says it too)")
     return correct(f"beta {want:g}: about {want * steps:.0f} of {steps} steps driven by the expert, all {steps} "
                    "frames labelled by the expert (the model's own states, corrected)")

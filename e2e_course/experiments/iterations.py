@@ -165,8 +165,8 @@ def round0_note(config: IterationConfig) -> str:
     if sizes.first_run_frames is None:
         return "round 0: the pipeline's run (its data and models)"
     return (f"round 0: a first run, {sizes.first_run_frames} frames recorded on the course alone with the "
-            f"default mix {DEFAULT_MIX} (a third of the {sizes.name} preset's {sizes.collect_frames}), "
-            "before any failure was seen")
+            f"default mix {DEFAULT_MIX}, before any failure was seen (the pipeline's own recording: "
+            f"{sizes.collect_frames} frames on {', '.join(sizes.collect_conditions)})")
 
 
 def _check_round(data: Path, mix: dict, conditions: tuple) -> None:
