@@ -3,8 +3,11 @@
 Built by ``python tools/build_site.py``: Sphinx reads the course's own folder with this configuration, so the
 pages beside this file, the notebooks and the figures are used where they are (nothing is copied) and every
 relative link reads as it does on the code host."""
+import shutil
 import tomllib
 from pathlib import Path
+
+import jupyter_server_mathjax
 
 # The repository that the "Colab" launch links open. pyproject.toml's [project.urls] "Repository"
 # wins when it is there; until then this is the one place to set it.
@@ -33,6 +36,12 @@ nb_execution_mode = "off"                    # the site shows the outputs as com
 nb_mime_priority_overrides = [("html", "image/gif", 25)]
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
+myst_update_mathjax = False                  # MathJax 2's own defaults find Sphinx's \( \) and \[ \]
+
+# The notebooks' equations render offline: MathJax 2 as the jupyter-server-mathjax wheel ships it, copied in.
+MATHJAX = Path(jupyter_server_mathjax.__file__).parent / "static"
+mathjax_path = "mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
+mathjax2_config = {"HTML-CSS": {"availableFonts": [], "webFont": "STIX-Web", "imageFont": None}}  # the fonts it ships
 
 html_theme = "sphinx_book_theme"
 html_theme_options = {
@@ -45,3 +54,15 @@ html_theme_options = {
     "navigation_with_keys": False,
 }
 html_show_sourcelink = False
+html_context = {"default_mode": "auto"}      # without it the theme logs "invalid theme mode" in the console
+html_favicon = "favicon.png"                 # the browser asks no /favicon.ico of the server
+
+
+def copy_mathjax(app, exception) -> None:
+    if exception is None and app.builder.format == "html":
+        shutil.copytree(MATHJAX, Path(app.outdir) / "_static" / "mathjax", dirs_exist_ok=True,
+                        ignore=shutil.ignore_patterns("localization", "a11y", "SVG"))
+
+
+def setup(app) -> None:
+    app.connect("build-finished", copy_mathjax)
