@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from notebook_outputs import stored_outputs_problem
+
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 MACHINE = re.compile(r"this (offline )?machine|on this computer", re.I)
 TQDM = re.compile(r"\d+%\|[^|]*\| *\d+/\d+|it/s\]|IProgress not found")
@@ -55,19 +57,17 @@ def test_no_machine_wording_and_a_summary_with_exercises(path):
 
 def test_the_product_text_names_no_one_machine():
     root = Path(__file__).resolve().parents[1]
-    files = [root / "README.md", root / "datasets" / "README.md", *root.joinpath("e2e_course").rglob("*.py")]
-    for f in files:
+    pages = [root / "README.md", root / "datasets" / "README.md", *root.joinpath("docs", "site").glob("*.md")]
+    for f in [*pages, *root.joinpath("e2e_course").rglob("*.py")]:
         m = MACHINE.search(f.read_text())
         assert m is None, f"{f.relative_to(root)}: '{m.group(0)}'"
-    assert os.path.sep + "work" + os.path.sep not in (root / "README.md").read_text()
+    for f in pages:
+        assert os.path.sep + "work" + os.path.sep not in f.read_text(), f.relative_to(root)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_the_stored_outputs_are_the_laptop_run_and_the_header_says_so(path):
+    assert stored_outputs_problem(path) is None, stored_outputs_problem(path)
     nb = json.loads(path.read_text())
-    first = next(c for c in nb["cells"] if c["cell_type"] == "code")
-    printed = "".join("".join(o.get("text", "")) for o in first.get("outputs", []))
-    assert "preset: laptop " in printed, f"the stored outputs are not the laptop run: {printed[:200]!r}"
-    assert all(c.get("execution_count") or not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code")
     title = "".join(nb["cells"][0]["source"])
     assert re.search(r"Outputs below: the `laptop` preset, executed in \d+ (s|min) on a \d+-core ", title), title[-300:]

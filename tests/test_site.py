@@ -65,11 +65,6 @@ def test_the_start_page_lists_every_notebook_and_the_site_lists_every_page():
             f"README does not point to {page.name}"
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_the_committed_notebooks_can_be_built(path):
-    assert stored_outputs_problem(path) is None
-
-
 def course_with(tmp_path: Path, broken: str, edit) -> Path:
     """A course folder holding the real notebooks, one of them changed by ``edit``."""
     shutil.copytree(ROOT / "notebooks", tmp_path / "notebooks", ignore=shutil.ignore_patterns(".*"))
@@ -113,3 +108,11 @@ def test_the_rule_reads_the_preset_that_setup_notebook_printed(tmp_path):
         {"output_type": "stream", "name": "stdout", "text": "hello\n"}]
     (root / "notebooks" / "00_overview.ipynb").write_text(json.dumps(nb))
     assert "no preset line" in stored_outputs_problem(root / "notebooks" / "00_overview.ipynb")
+
+
+def test_the_benchmark_page_shows_the_levels_and_settings_the_code_checks():
+    from e2e_course.sim.scenarios import describe_settings, levels_table
+
+    page = (ROOT / "docs" / "site" / "benchmark.md").read_text()
+    assert levels_table().strip() in page, "docs/site/benchmark.md: the levels table differs from levels_table()"
+    assert describe_settings().strip() in page, "docs/site/benchmark.md: the settings table differs from describe_settings()"

@@ -1,6 +1,8 @@
 """The course's website checked in a real headless browser (Debian's chromium through selenium): built once per
-test session by tools/build_site.py, served from build/site/html on a loopback port."""
+test session by tools/build_site.py, served from build/site/html on a loopback port. Never skipped in CI
+(CI=true): without chromium, chromedriver or the docs extra there it fails; elsewhere it skips, saying which."""
 import functools
+import os
 import re
 import shutil
 import threading
@@ -25,8 +27,14 @@ try:
 except ImportError:
     MISSING.append('the docs extra (pip install -e ".[docs]")')
 
-pytestmark = [pytest.mark.browser,
-              pytest.mark.skipif(bool(MISSING), reason="the website's browser tests need " + ", ".join(MISSING))]
+NEEDS = "the website's browser tests need " + ", ".join(MISSING)
+pytestmark = [pytest.mark.browser, pytest.mark.skipif(bool(MISSING) and not os.environ.get("CI"), reason=NEEDS)]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def browser_installed():
+    if MISSING:
+        pytest.fail(f"CI is set but {NEEDS}: .ci/run installs them")
 
 WAIT_FOR_IMAGES = """
 const done = arguments[arguments.length - 1];

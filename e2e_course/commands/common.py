@@ -136,7 +136,7 @@ def add_inference(p) -> None:
 def add_scenario(p) -> None:
     p.add_argument("--scenario-config", metavar="JSON",
                    help='scenario settings: a JSON file or inline object, e.g. \'{"lanes_count": 3, '
-                        '"vehicles_count": 30}\' (the settings table is in the README)')
+                        '"vehicles_count": 30}\' (the settings table: docs/site/benchmark.md)')
 
 
 def add_constant_throttle(p) -> None:

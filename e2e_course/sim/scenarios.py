@@ -133,7 +133,7 @@ def check_scenario(config: dict | None, where: str = "scenario config") -> dict:
 
 
 def describe_settings() -> str:
-    """The settings table as Markdown (README and notebook 04 show it)."""
+    """The settings table as Markdown (the benchmark page, docs/site/benchmark.md, and notebook 04 show it)."""
     rows = ["| setting | type | range | meaning |", "|---|---|---|---|"]
     for name, s in SETTINGS.items():
         rng = f"{s.lo:g} .. {s.hi:g}" if s.lo is not None else ", ".join(s.choices)
@@ -229,7 +229,7 @@ def level_scenario(name: str, vehicles_count: int, seconds: float) -> dict:
 
 
 def levels_table() -> str:
-    """The levels as Markdown (README and notebook 04)."""
+    """The levels as Markdown (the benchmark page, docs/site/benchmark.md, and notebook 04)."""
     rows = ["| level | what changes | scenario settings |", "|---|---|---|"]
     for level in LEVELS.values():
         cfg = ", ".join(f"`{k}`: {json.dumps(v)}" for k, v in level.items()) or "(none)"
