@@ -48,8 +48,8 @@ def build(root: Path, out: Path) -> float:
     from sphinx.cmd.build import build_main     # the docs extra; not needed to check the notebooks
 
     t0 = time.perf_counter()
-    status = build_main(["-b", "html", "-q", "-W", "--keep-going", "-j", str(min(2, os.cpu_count() or 1)),
-                         "-c", str(CONF_DIR), "-d", str(out / "doctrees"), str(root), str(out / "html")])
+    status = build_main(["-b", "html", "-q", "-W", "--keep-going", "-c", str(CONF_DIR),
+                         "-d", str(out / "doctrees"), str(root), str(out / "html")])
     if status:
         raise SiteError(f"sphinx-build failed (exit {status}); its warnings are printed above")
     return time.perf_counter() - t0
