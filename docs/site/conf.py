@@ -7,7 +7,7 @@ import shutil
 import tomllib
 from pathlib import Path
 
-import jupyter_server_mathjax
+import mathjax          # MathJax 3's files, as the django-static-mathjax wheel ships them (no Django needed)
 
 # The repository that the "Colab" launch links open. pyproject.toml's [project.urls] "Repository"
 # wins when it is there; until then this is the one place to set it.
@@ -36,12 +36,12 @@ nb_execution_mode = "off"                    # the site shows the outputs as com
 nb_mime_priority_overrides = [("html", "image/gif", 25)]
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
-myst_update_mathjax = False                  # MathJax 2's own defaults find Sphinx's \( \) and \[ \]
 
-# The notebooks' equations render offline: MathJax 2 as the jupyter-server-mathjax wheel ships it, copied in.
-MATHJAX = Path(jupyter_server_mathjax.__file__).parent / "static"
-mathjax_path = "mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
-mathjax2_config = {"HTML-CSS": {"availableFonts": [], "webFont": "STIX-Web", "imageFont": None}}  # the fonts it ships
+# The notebooks' equations render offline: MathJax 3's SVG component (glyphs inside it, no web font to fetch),
+# copied in with the TeX extensions it may load on demand.
+MATHJAX = Path(mathjax.__file__).parent / "static" / "mathjax"
+mathjax_path = "mathjax/es5/tex-svg.js"
+mathjax3_config = {"options": {"enableMenu": False}}     # the menu's speech and explorer parts are not copied
 
 html_theme = "sphinx_book_theme"
 html_theme_options = {
@@ -60,8 +60,11 @@ html_favicon = "favicon.png"                 # the browser asks no /favicon.ico 
 
 def copy_mathjax(app, exception) -> None:
     if exception is None and app.builder.format == "html":
-        shutil.copytree(MATHJAX, Path(app.outdir) / "_static" / "mathjax", dirs_exist_ok=True,
-                        ignore=shutil.ignore_patterns("localization", "a11y", "SVG"))
+        target = Path(app.outdir) / "_static" / "mathjax"
+        extensions = Path("es5", "input", "tex", "extensions")
+        shutil.copytree(MATHJAX / extensions, target / extensions, dirs_exist_ok=True)
+        for name in (Path("es5", "tex-svg.js"), Path("LICENSE")):
+            shutil.copy2(MATHJAX / name, target / name)
 
 
 def setup(app) -> None:
