@@ -7,7 +7,17 @@ import pytest
 from e2e_course.evaluation.benchmark import CONSTANT, EXPERT, run_job, run_suite
 from e2e_course.evaluation.metrics import EvalConfig
 from e2e_course.evaluation.stats import intervals_of
-from e2e_course.sim.scenarios import LEVELS, LevelError, level_names, level_scenario, levels_table
+from e2e_course.sim.scenarios import (
+    EVAL_SEED_BASE,
+    LEVEL_SEED_STRIDE,
+    LEVELS,
+    SUITES,
+    TAKEOVER_SEED_BASE,
+    LevelError,
+    level_names,
+    level_scenario,
+    levels_table,
+)
 
 SHORT = EvalConfig.from_preset("quick", episodes=2, seconds=20, vehicles_count=20, progress=False)
 
@@ -27,15 +37,27 @@ def test_every_level_is_drivable_by_the_expert_and_failed_by_the_constant_driver
 
 
 def test_levels_have_their_own_held_out_seeds_and_a_table():
-    seeds = [set(LEVELS[n].seeds(10)) for n in LEVELS]
+    seeds = [set(LEVELS[n].seeds(LEVEL_SEED_STRIDE)) for n in LEVELS]
     assert all(not (a & b) for i, a in enumerate(seeds) for b in seeds[i + 1:])
-    assert min(min(s) for s in seeds) >= 10_000
-    table = levels_table()
-    assert all(f"`{n}`" in table for n in LEVELS) and "cut_in_rate" in table
+    assert min(min(s) for s in seeds) >= EVAL_SEED_BASE and max(max(s) for s in seeds) < TAKEOVER_SEED_BASE
+    for suite in ("standard", "hard"):
+        table = levels_table(suite)
+        assert all(f"`{n}`" in table for n in SUITES[suite]) and table.count("\n") == len(SUITES[suite]) + 1
+    assert "cut_in_rate" in levels_table() and "`narrow`" not in levels_table()     # the default: standard
+
+
+def test_the_standard_suite_keeps_its_six_levels_and_their_seeds_and_hard_comes_after():
+    standard = ("cruise", "traffic", "curves", "lighting", "lag", "unseen")
+    assert SUITES["standard"] == standard and list(LEVELS)[:6] == list(standard)
+    assert [LEVELS[n].seeds(2) for n in standard] == [[10_000 + 1_000 * k, 10_001 + 1_000 * k] for k in range(6)]
+    assert set(SUITES["hard"]) == set(LEVELS) - set(standard) and len(SUITES["hard"]) >= 3
+    assert LEVELS["narrow"]["lane_width"] == 2.75 and {**LEVELS["rush-hour"]} == {
+        "vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}
 
 
 def test_unknown_level_lists_the_known_ones():
-    assert level_names("standard") == list(LEVELS) and level_names("cruise,lag") == ["cruise", "lag"]
+    assert level_names("standard") == list(SUITES["standard"]) and level_names("cruise,lag") == ["cruise", "lag"]
+    assert level_names("hard") == list(SUITES["hard"])
     with pytest.raises(LevelError, match="unknown level 'rain'; levels: cruise, traffic, curves"):
         level_names("cruise,rain")
 

@@ -20,7 +20,7 @@ from e2e_course.evaluation.metrics import (
 from e2e_course.drive.loop import EpisodeSummary, autonomy_percent, run_episode
 from e2e_course.learn.models import PilotNet
 from e2e_course.data.preprocess import PreprocessConfig, default_config
-from e2e_course.sim.scenarios import EVAL_SEED_BASE, LEVELS, ScenarioError, level_names
+from e2e_course.sim.scenarios import EVAL_SEED_BASE, SUITES, ScenarioError, level_names
 
 
 def make_checkpoint(path, config=None, **extra):
@@ -147,7 +147,7 @@ def test_the_eval_config_comes_from_the_preset_with_overrides():
     c = EvalConfig.from_preset("quick", episodes=3, seconds=None, workers=2)
     assert (c.preset, c.episodes, c.seconds, c.vehicles_count, c.workers) == ("quick", 3, 30, 12, 2)
     assert level_names(c.levels) == ["cruise", "curves"]                 # the quick preset's own suite
-    assert level_names(EvalConfig.from_preset("laptop").levels) == list(LEVELS)
+    assert level_names(EvalConfig.from_preset("laptop").levels) == list(SUITES["standard"])   # not the hard levels
     assert EvalConfig.from_preset("quick", levels="lag").levels == "lag"
     assert c.seeds == [EVAL_SEED_BASE, EVAL_SEED_BASE + 1, EVAL_SEED_BASE + 2]
     with pytest.raises(AttributeError):

@@ -2,7 +2,7 @@
 scenario or on the benchmark's levels (notebook 04)."""
 from __future__ import annotations
 
-from ..sim.scenarios import EVAL_SEED_BASE
+from ..sim.scenarios import EVAL_SEED_BASE, known_levels
 from .common import (
     EPISODES,
     LOCKSTEP_BATCH,
@@ -23,7 +23,7 @@ def add_arguments(p) -> None:
     who.add_argument("--checkpoint", metavar="CKPT", help="a trained model (best.pt)")
     who.add_argument("--driver", choices=["expert", "constant"], help="a baseline instead of a model")
     p.add_argument("--suite", metavar="LEVELS", default=None,
-                   help="the benchmark: a suite (standard) or levels (cruise,traffic,curves,lighting,lag,unseen); "
+                   help=f"the benchmark: a suite or a comma list of levels ({known_levels()}); "
                         "each level has its own held-out seeds")
     add_preset(p)
     p.add_argument("--episodes", type=EPISODES, default=None, help="held-out episodes (default: the preset's)")

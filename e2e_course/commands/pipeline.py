@@ -1,6 +1,7 @@
 """``e2e-course pipeline``: the whole course in one command (the README's main job)."""
 from __future__ import annotations
 
+from ..sim.scenarios import known_levels
 from .common import PROCESSES, ROUNDS, SEED, add_inference, add_preset, add_progress, add_view
 
 
@@ -12,8 +13,8 @@ def add_arguments(p) -> None:
     p.add_argument("--allow-random-init", action="store_true",
                    help="train VGG-19 with random frozen convs when ImageNet weights are missing (loudly noted)")
     p.add_argument("--suite", default=None, metavar="LEVELS",
-                   help="benchmark levels: a suite name (standard, quick) or a comma list such as cruise,lag "
-                        "(default: the preset's, quick for quick and standard otherwise)")
+                   help=f"benchmark levels: a suite or a comma list such as cruise,lag ({known_levels()}; "
+                        "default: the preset's, quick for quick and standard otherwise)")
     p.add_argument("--workers", type=PROCESSES, default=None,
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
     p.add_argument("--iterations", type=ROUNDS, default=0, metavar="K",

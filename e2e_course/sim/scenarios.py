@@ -178,6 +178,8 @@ def _levels(*levels: tuple) -> tuple:
                  for k, (name, doc, settings) in enumerate(levels))
 
 
+RUSH_HOUR = {"vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}   # two hard levels share them
+NARROW = {"lane_width": 2.75}
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("course", "collect", "the preset's traffic on the curved course"),
     Scenario("dense traffic", "collect", "30 cars at 14-22 m/s; neighbours cut in ahead 4 times a minute",
@@ -195,6 +197,15 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
          {"control_hz": 7.5, "latency_steps": 1}),
         ("unseen", "3 lanes of 3.5 m: a lane count and width the training data never had",
          {"lanes_count": 3, "lane_width": 3.5}),
+        # the hard suite, after the standard levels so that their held-out seeds stay where they were;
+        # the levels whose drivers are likelier to separate come first, so dropping one shifts no seeds
+        ("night-rush", "rush hour at night: the dashcam's darkest light on the densest traffic "
+                       "(top-down views see no night)", {**RUSH_HOUR, "lighting": "night"}),
+        ("narrow-traffic", "lanes of 2.75 m in the traffic level's cars (35 at 14-20 m/s), cutting in 8 times "
+                           "a minute", {**NARROW, "vehicles_count": 35, "traffic_speed": [14.0, 20.0],
+                                        "cut_in_rate": 8.0}),
+        ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute", RUSH_HOUR),
+        ("narrow", "lanes of 2.75 m instead of 4 m: 0.75 m between two cars on their lane centres", NARROW),
     ),
 )}
 CONDITIONS = {n: s for n, s in SCENARIOS.items() if s.purpose == "collect"}    # collection cycles them per episode
@@ -202,8 +213,11 @@ LEVELS = {n: s for n, s in SCENARIOS.items() if s.purpose == "evaluate"}       #
 ALL_CONDITIONS = tuple(CONDITIONS)
 # A suite is the levels one benchmark drives. "quick" keeps the two levels the quick preset records
 # (the course and tight curves): a first run's small model can be asked to pass them; dense traffic,
-# dusk, lag and unseen lanes are the laptop preset's lesson.
-SUITES = {"standard": tuple(LEVELS), "quick": ("cruise", "curves"), "cruise": ("cruise",)}
+# dusk, lag and unseen lanes are the laptop preset's lesson. "hard" is headroom for models that
+# pass the standard levels: denser traffic and narrower lanes, which still separate them.
+SUITES = {"standard": ("cruise", "traffic", "curves", "lighting", "lag", "unseen"),
+          "hard": ("night-rush", "narrow-traffic", "rush-hour", "narrow"),
+          "quick": ("cruise", "curves"), "cruise": ("cruise",)}
 
 
 class LevelError(ScenarioError):
@@ -216,9 +230,13 @@ def level_names(spec: str | list | tuple) -> list[str]:
         (spec.split(",") if isinstance(spec, str) else list(spec))
     unknown = [n for n in names if n not in LEVELS]
     if unknown or not names:
-        raise LevelError(f"unknown level {unknown[0] if unknown else spec!r}; levels: {', '.join(LEVELS)}; "
-                         f"suites: {', '.join(SUITES)}")
+        raise LevelError(f"unknown level {unknown[0] if unknown else spec!r}; {known_levels()}")
     return names
+
+
+def known_levels() -> str:
+    """``levels: cruise, ...; suites: standard, ...`` (the ``--suite`` help and the unknown-level error)."""
+    return f"levels: {', '.join(LEVELS)}; suites: {', '.join(SUITES)}"
 
 
 def level_scenario(name: str, vehicles_count: int, seconds: float) -> dict:
@@ -228,10 +246,10 @@ def level_scenario(name: str, vehicles_count: int, seconds: float) -> dict:
                           where=f"level {name!r}")
 
 
-def levels_table() -> str:
-    """The levels as Markdown (README and notebook 04)."""
+def levels_table(suite: str = "standard") -> str:
+    """The levels of ``suite`` (a suite or a comma list of levels) as Markdown (README and notebook 04)."""
     rows = ["| level | what changes | scenario settings |", "|---|---|---|"]
-    for level in LEVELS.values():
+    for level in (LEVELS[n] for n in level_names(suite)):
         cfg = ", ".join(f"`{k}`: {json.dumps(v)}" for k, v in level.items()) or "(none)"
         rows.append(f"| `{level.name}` | {level.doc} | {cfg} |")
     return "\n".join(rows)
