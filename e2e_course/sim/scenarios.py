@@ -197,15 +197,14 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
          {"control_hz": 7.5, "latency_steps": 1}),
         ("unseen", "3 lanes of 3.5 m: a lane count and width the training data never had",
          {"lanes_count": 3, "lane_width": 3.5}),
-        # the hard suite, after the standard levels so that their held-out seeds stay where they were;
-        # the levels whose drivers are likelier to separate come first, so dropping one shifts no seeds
-        ("night-rush", "rush hour at night: the dashcam's darkest light on the densest traffic "
-                       "(top-down views see no night)", {**RUSH_HOUR, "lighting": "night"}),
+        # the hard suite, after the standard levels so that their held-out seeds stay where they were
         ("narrow-traffic", "lanes of 2.75 m in the traffic level's cars (35 at 14-20 m/s), cutting in 8 times "
                            "a minute", {**NARROW, "vehicles_count": 35, "traffic_speed": [14.0, 20.0],
                                         "cut_in_rate": 8.0}),
-        ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute", RUSH_HOUR),
         ("narrow", "lanes of 2.75 m instead of 4 m: 0.75 m between two cars on their lane centres", NARROW),
+        ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute", RUSH_HOUR),
+        ("night-rush", "rush hour at night: the dashcam's darkest light on the densest traffic "
+                       "(top-down views see no night)", {**RUSH_HOUR, "lighting": "night"}),
     ),
 )}
 CONDITIONS = {n: s for n, s in SCENARIOS.items() if s.purpose == "collect"}    # collection cycles them per episode
@@ -216,7 +215,7 @@ ALL_CONDITIONS = tuple(CONDITIONS)
 # dusk, lag and unseen lanes are the laptop preset's lesson. "hard" is headroom for models that
 # pass the standard levels: denser traffic and narrower lanes, which still separate them.
 SUITES = {"standard": ("cruise", "traffic", "curves", "lighting", "lag", "unseen"),
-          "hard": ("night-rush", "narrow-traffic", "rush-hour", "narrow"),
+          "hard": ("narrow-traffic", "narrow", "rush-hour", "night-rush"),
           "quick": ("cruise", "curves"), "cruise": ("cruise",)}
 
 
