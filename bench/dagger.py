@@ -24,19 +24,9 @@ import torch
 
 from e2e_course.data.dataset import open_dataset
 from e2e_course.experiments.dagger import DaggerPlan, record_dagger
-from e2e_course.learn.train import TrainConfig
-from e2e_course.learn.train_one import train_one
 from e2e_course.report.figures import display_name
 
-KINDS = ("pilotnet", "efficientnet_lite0")
-
-
-def checkpoint(kind: str, run: Path | None, scratch: Path) -> Path:
-    if run is not None and (run / kind / "best.pt").is_file():
-        return run / kind / "best.pt"
-    config = TrainConfig.from_preset("quick", model=kind, epochs=1, train_frames=300, val_frames=60, seed=0)
-    return Path(train_one("datasets/sample", scratch / kind, config, progress=False, log=lambda *a: None)["checkpoint"])
-
+from suite import KINDS, checkpoint
 
 def frames_per_s(plan: DaggerPlan, out: Path) -> float:
     shutil.rmtree(out, ignore_errors=True)
