@@ -178,8 +178,7 @@ def _levels(*levels: tuple) -> tuple:
                  for k, (name, doc, settings) in enumerate(levels))
 
 
-RUSH_HOUR = {"vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}   # two hard levels share them
-NARROW = {"lane_width": 2.75}
+NARROW = {"lane_width": 2.75}    # two hard levels share it
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("course", "collect", "the preset's traffic on the curved course"),
     Scenario("dense traffic", "collect", "30 cars at 14-22 m/s; neighbours cut in ahead 4 times a minute",
@@ -198,13 +197,11 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
         ("unseen", "3 lanes of 3.5 m: a lane count and width the training data never had",
          {"lanes_count": 3, "lane_width": 3.5}),
         # the hard suite, after the standard levels so that their held-out seeds stay where they were
-        ("narrow-traffic", "lanes of 2.75 m in the traffic level's cars (35 at 14-20 m/s), cutting in 8 times "
-                           "a minute", {**NARROW, "vehicles_count": 35, "traffic_speed": [14.0, 20.0],
-                                        "cut_in_rate": 8.0}),
+        ("narrow-traffic", "lanes of 2.75 m in the traffic level's cars (35 at 14-20 m/s), cutting in 8 a minute",
+         {**NARROW, "vehicles_count": 35, "traffic_speed": [14.0, 20.0], "cut_in_rate": 8.0}),
         ("narrow", "lanes of 2.75 m instead of 4 m: 0.75 m between two cars on their lane centres", NARROW),
-        ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute", RUSH_HOUR),
-        ("night-rush", "rush hour at night: the dashcam's darkest light on the densest traffic "
-                       "(top-down views see no night)", {**RUSH_HOUR, "lighting": "night"}),
+        ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute",
+         {"vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}),
     ),
 )}
 CONDITIONS = {n: s for n, s in SCENARIOS.items() if s.purpose == "collect"}    # collection cycles them per episode
@@ -213,9 +210,9 @@ ALL_CONDITIONS = tuple(CONDITIONS)
 # A suite is the levels one benchmark drives. "quick" keeps the two levels the quick preset records
 # (the course and tight curves): a first run's small model can be asked to pass them; dense traffic,
 # dusk, lag and unseen lanes are the laptop preset's lesson. "hard" is headroom for models that
-# pass the standard levels: denser traffic and narrower lanes, which still separate them.
+# pass the standard levels: narrower lanes and rush-hour traffic, which still separate them.
 SUITES = {"standard": ("cruise", "traffic", "curves", "lighting", "lag", "unseen"),
-          "hard": ("narrow-traffic", "narrow", "rush-hour", "night-rush"),
+          "hard": ("narrow-traffic", "narrow", "rush-hour"),
           "quick": ("cruise", "curves"), "cruise": ("cruise",)}
 
 
