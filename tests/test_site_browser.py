@@ -70,7 +70,8 @@ class LoopbackServer(ThreadingHTTPServer):
         pass                          # the browser drops connections it no longer needs; a missing file is a 404
 
 
-@pytest.fixture(scope="session")
+# Module scope: chromium and the server end with these tests, not after every notebook of the session.
+@pytest.fixture(scope="module")
 def site_html() -> Path:
     from build_site import build
 
@@ -78,7 +79,7 @@ def site_html() -> Path:
     return SITE / "html"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def base_url(site_html):
     server = LoopbackServer(("127.0.0.1", 0), functools.partial(QuietHandler, directory=str(site_html)))
     thread = threading.Thread(target=server.serve_forever, daemon=True)
@@ -89,7 +90,7 @@ def base_url(site_html):
     thread.join(timeout=10)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -131,7 +132,7 @@ def visit(browser, url: str) -> Visit:
                  resources=browser.execute_script(RESOURCES))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def visits(site_html, base_url, browser) -> dict[str, Visit]:
     return {path: visit(browser, base_url + path) for path in content_pages(site_html) + ["search.html", "genindex.html"]}
 
