@@ -1,6 +1,6 @@
 """A driving model's forward run by ONNX Runtime on a CPU: the same network and weights, exported
-once per process, and several times faster than torch at the benchmark's batch sizes
-(bench/onnx_runtime.py; notebook 04 says why the benchmark uses it).
+once per driver, two to four times faster than torch at the benchmark's batch sizes
+(bench/onnx_runtime.py; the website's Scale page, docs/site/scale.md).
 """
 from __future__ import annotations
 
