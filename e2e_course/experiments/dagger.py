@@ -77,7 +77,8 @@ def record_dagger(out, plan: DaggerPlan) -> Path:
     """Drive ``plan``'s rollouts, recording every frame into ``out`` with the expert's label
     (strategy ``dagger``); the seeds ``out`` holds already are not driven again."""
     out = Path(out)
-    todo = {level: [s for s in seeds if s not in recorded_seeds(out)] for level, seeds in plan.seeds().items()}
+    done = recorded_seeds(out)
+    todo = {level: [s for s in seeds if s not in done] for level, seeds in plan.seeds().items()}
     todo = {level: seeds for level, seeds in todo.items() if seeds}
     if not todo:
         return out
