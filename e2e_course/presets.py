@@ -41,6 +41,14 @@ DEFAULT_PRESET = "laptop"
 
 
 @dataclass(frozen=True)
+class Fig9Scope:
+    """What Fig. 9's rounds cover at a preset (notebook 04 runs, or finds, exactly this)."""
+    rounds: int = 3
+    levels: str = "cruise,traffic,curves"
+    models: tuple = ("pilotnet", "efficientnet_lite0")
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     collect_frames: int        # frames recorded by the expert
@@ -61,6 +69,7 @@ class Preset:
     first_run_frames: int | None = None   # Fig. 9's round 0 (--iterations): a first recording of this many
                                           # frames, the course only, the default mix, trained in the iterations
                                           # folder; None: round 0 is the pipeline's own run (notebook 04)
+    fig9: Fig9Scope = Fig9Scope()         # the rounds, levels and models notebook 04 shows
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,6 +80,12 @@ class Preset:
         return 3 if self.side_cameras_m else 1
 
     @property
+    def round_frames(self) -> int:
+        """Frames each later round of Fig. 9 adds (the expert's in a mix round, each model's in a
+        DAgger round): half of round 0's recording."""
+        return (self.first_run_frames or self.collect_frames) // 2
+
+    @property
     def collect_steps(self) -> int:
         """Simulator steps of the expert's recording (``collect_frames`` over the cameras)."""
         return self.collect_frames // self.cameras
@@ -79,7 +94,8 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=3_000, episode_seconds=30, train_frames=2_500, val_frames=500,
                     epochs=5, batch_size=64, patience=3, eval_episodes=6, eval_seconds=30,
-                    vehicles_count=12, collect_conditions=COURSE_AND_CURVES, suite="quick"),
+                    vehicles_count=12, collect_conditions=COURSE_AND_CURVES, suite="quick",
+                    fig9=Fig9Scope(rounds=1, levels="cruise", models=("pilotnet",))),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
                      eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION, first_run_frames=6_000),

@@ -70,14 +70,14 @@ def test_a_mix_round_records_in_the_conditions_the_failures_chose(tmp_path):
     choice = next_mix_round({"traffic": {"rear-end": 1}, "curves": {"left edge": 1}}, dict(presets.DEFAULT_MIX))
     config = IterationConfig(rounds=1, preset=replace(TINY, collect_frames=4 * 2 * 15 * 2, episode_seconds=2),
                              levels="cruise", progress=False)
-    assert mix_round(tmp_path, 1, choice, tmp_path / "data", [], config, lambda m: None) == {}
+    assert mix_round(tmp_path, 1, choice, tmp_path / "data", {}, config, lambda m: None) == {}
     m = open_dataset(tmp_path / "round-1" / "data").manifest
     assert [e["condition"] for e in m["episodes"]] == ["dense traffic", "tight curves"] * 2
     assert m["settings"]["mix"] == choice.mix and set(m["settings"]["conditions"]) == {"dense traffic", "tight curves"}
     other = next_mix_round({"lighting": {"rear-end": 1}}, dict(presets.DEFAULT_MIX))
     with pytest.raises(IterationError, match="was recorded with mix .* in conditions dense traffic, tight curves, "
                                              "this round asks for .* in dusk; remove the folder"):
-        mix_round(tmp_path, 1, other, tmp_path / "data", [], config, lambda m: None)
+        mix_round(tmp_path, 1, other, tmp_path / "data", {}, config, lambda m: None)
 
 
 # -- bad input: one line naming the option and what it accepts, before any work ----------------------------

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..presets import Fig9Scope
 from ..sim.scenarios import known_levels
 from .common import PROCESSES, ROUNDS, SEED, add_inference, add_preset, add_progress, add_view
 
@@ -23,8 +24,11 @@ def add_arguments(p) -> None:
                    help=f"then K rounds of improving the data, the paper's Fig. 9 ({ROUNDS.describe()}; default 0)")
     p.add_argument("--ways", type=ways, default="mix,dagger",
                    help="how rounds improve the data: mix (the paper's strategy re-tuning), dagger, or both (default)")
-    p.add_argument("--iteration-levels", type=iteration_levels, default="cruise,traffic,curves",
-                   help="levels each round is scored on (a suite name or a comma list; default cruise,traffic,curves)")
+    p.add_argument("--iteration-levels", type=iteration_levels, default=Fig9Scope().levels,
+                   help=f"levels each round is scored on (a suite name or a comma list; default {Fig9Scope().levels})")
+    p.add_argument("--rounds-from-scratch", action="store_true",
+                   help="train every round from fresh weights for every epoch (default: from the last round's "
+                        "weights for half the epochs); kept in a folder of its own")
     add_view(p)
     add_inference(p)
     add_progress(p)
@@ -37,7 +41,8 @@ def run(args) -> int:
     config = PipelineConfig(preset=preset, seed=args.seed, weights=args.weights, allow_random_init=args.allow_random_init,
                             gain=args.gain, cap=args.throttle_cap, levels=args.suite, view=args.view,
                             workers=args.workers, iterations=args.iterations, ways=args.ways,
-                            iteration_levels=args.iteration_levels, progress=not args.no_progress)
+                            iteration_levels=args.iteration_levels, warm_start=not args.rounds_from_scratch,
+                            progress=not args.no_progress)
     run_pipeline(args.out or f"runs/{preset.name}", config)
     return 0
 

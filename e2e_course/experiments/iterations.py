@@ -6,19 +6,22 @@ paper) the expert records that many frames on the course alone with the default 
 model trains on them in the iterations folder (the paper's first run had not yet seen its
 failures; the pipeline's own run, on every condition, stays as it is). At the quick preset round 0
 is the pipeline's run. Each later round improves the data one of two ways and retrains every model
-from scratch on everything collected so far (round 0's validation frames stay the validation set
-of every round; every frame a round adds trains):
+on everything collected so far (round 0's validation frames stay the validation set of every
+round; every frame a round adds trains). A later round starts from the previous round's weights and
+trains half the preset's epochs (a warm start; ``warm_start=False``, ``--rounds-from-scratch``:
+fresh weights and every epoch, in a folder of its own; ``bench/warm_start.py`` compares the two).
+Each later round adds the preset's ``round_frames``, half a first run:
 
 * ``mix`` (the paper's way): the last round's failures, level by level, choose the strategy mix
   and the collection conditions of the next (:mod:`~e2e_course.experiments.next_round`: rear-ends
   -> braking in dense traffic, departures on curves -> recovery on tight curves, ...), and the
-  expert records more frames with them;
-* ``dagger`` (Ross et al. 2011): each model drives several episodes on their own seeds in the
+  expert records that many frames with them;
+* ``dagger`` (Ross et al. 2011): each model drives that many frames in several episodes on their own seeds in the
   conditions of the levels it failed on, mixed with the expert at ``beta = 0.5^round``, and the
   expert labels every frame it visits (:mod:`~e2e_course.experiments.dagger`, batched).
 
 Each round's data, checkpoints and metrics stay under ``out/iterations`` (a folder named after the
-levels and models when they are not the default ones), so the run resumes, and a finished run
+levels and models when they are not the default ones, and "-from-scratch" without warm starts), so the run resumes, and a finished run
 writes nothing when it runs again. ``fig9.json`` and ``report.md`` give each round per level and
 pooled, with 95 % intervals, the last round against round 0 paired per level, and each round's notes.
 """
@@ -39,7 +42,8 @@ from ..evaluation.stats import Bootstrap, Interval, compare_runs, summarise
 from ..files import atomic_write_bytes
 from ..learn.train import TrainConfig
 from ..learn.train_one import train_one
-from ..presets import COURSE_ONLY, DAGGER_MIN_ROLLOUTS, DEFAULT_MIX, DEFAULT_VIEW, MAX_ITERATIONS, Preset, get_preset
+from ..presets import (COURSE_ONLY, DAGGER_MIN_ROLLOUTS, DEFAULT_MIX, DEFAULT_VIEW, MAX_ITERATIONS, Fig9Scope, Preset,
+                       get_preset)
 from ..record.collect import collect, frames_in
 from ..record.config import CollectConfig
 from ..report.figures import display_name, plot_iterations, plot_iterations_by_level, pyplot
@@ -48,7 +52,7 @@ from .dagger import DaggerPlan, record_dagger
 from .next_round import dagger_levels, failures_by_level, next_mix_round
 
 WAYS = ("mix", "dagger")
-DEFAULT_LEVELS, DEFAULT_MODELS = ("cruise", "traffic", "curves"), ("pilotnet", "efficientnet_lite0")
+DEFAULT_LEVELS, DEFAULT_MODELS = tuple(Fig9Scope().levels.split(",")), Fig9Scope().models
 ROUND_BOOTSTRAP = Bootstrap()
 
 
@@ -80,7 +84,8 @@ class IterationConfig:
 
     ``preset`` sizes each round's recording, training and evaluation (and round 0, its
     ``first_run_frames``); ``seed`` is the training seed; ``workers`` evaluation processes run the
-    suites; ``batch``: DAgger episodes driven side by side (None: chosen from the model's cost)."""
+    suites; ``batch``: DAgger episodes driven side by side (None: chosen from the model's cost);
+    ``warm_start``: a later round starts from the previous round's weights with half the epochs."""
 
     rounds: int = 3
     ways: tuple = WAYS
@@ -91,6 +96,7 @@ class IterationConfig:
     workers: int = 1
     progress: bool = True
     batch: int | None = None
+    warm_start: bool = True
 
     def __post_init__(self):
         if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or not 0 <= self.rounds <= MAX_ITERATIONS:
@@ -121,20 +127,24 @@ def _evaluate(models: dict, out: Path, config: IterationConfig, log) -> dict:
     return run_suite({k: model_spec(c) for k, c in models.items()}, config.evaluation(), out, log)
 
 
-def _train(data: list, kind, run_dir, config: IterationConfig, log) -> str:
+def _train(data: list, kind, run_dir, config: IterationConfig, log, previous: str | None = None) -> str:
     """Train on round 0's data (split and capped as round 0 was, so every round validates on the
-    same frames) plus every frame the rounds added (all of them train)."""
-    train = TrainConfig.from_preset(config.sizes, model=kind, seed=config.seed, split_folders=1)
+    same frames) plus every frame the rounds added (all of them train); with ``previous`` (the last
+    round's checkpoint) and ``config.warm_start``, from its weights for half the preset's epochs."""
+    warm = dict(init=previous, epochs=max(1, config.sizes.epochs // 2)) if previous and config.warm_start else {}
+    train = TrainConfig.from_preset(config.sizes, model=kind, seed=config.seed, split_folders=1, **warm)
     return train_one(data, run_dir, train, config.progress, log)["checkpoint"]
 
 
-def iterations_folder(out: Path, levels, models) -> Path:
-    """``out/iterations`` for the default levels and models, a folder named after them otherwise,
-    so runs of different scope never share (or overwrite) each other's rounds."""
+def iterations_folder(out: Path, levels, models, warm_start: bool = True) -> Path:
+    """``out/iterations`` for the default levels and models, a folder named after them otherwise
+    (and "-from-scratch" without warm starts), so runs of different scope never share (or
+    overwrite) each other's rounds."""
     names, models = level_names(levels), sorted(models)
+    scratch = "" if warm_start else "-from-scratch"
     if tuple(names) == DEFAULT_LEVELS and models == sorted(DEFAULT_MODELS):
-        return out / "iterations"
-    return out / f"iterations-{'+'.join(names)}-{'+'.join(models)}"
+        return out / f"iterations{scratch}"
+    return out / f"iterations-{'+'.join(names)}-{'+'.join(models)}{scratch}"
 
 
 def _collect_once(data: Path, config: CollectConfig) -> None:
@@ -183,38 +193,38 @@ def _check_round(data: Path, mix: dict, conditions: tuple) -> None:
                              f"{', '.join(conditions)}; remove the folder to record the round again")
 
 
-def mix_round(root: Path, r: int, choice, base_data, models: list, config: IterationConfig, log) -> dict:
+def mix_round(root: Path, r: int, choice, base_data, models: dict, config: IterationConfig, log) -> dict:
     """One round of the paper's way: collect with ``choice`` (its mix and conditions), retrain
-    every model on all data so far."""
+    every model (kind -> the last round's checkpoint) on all data so far."""
     data = root / f"round-{r}" / "data"
     _check_round(data, choice.mix, choice.conditions)
-    frames = config.sizes.collect_frames // 2
+    frames = config.sizes.round_frames
     log(f"      mix round {r}: collect {frames} frames with mix {choice.mix} in {', '.join(choice.conditions)}")
     _collect_once(data, CollectConfig.from_preset(
         config.sizes, frames=frames, seed=MIX_SEED_BASE * r, mix=choice.mix, conditions=choice.conditions,
         view=config.view, progress=config.progress))
     every = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
-    return {k: _train(every, k, root / f"round-{r}" / k, config, log) for k in models}
+    return {k: _train(every, k, root / f"round-{r}" / k, config, log, last) for k, last in models.items()}
 
 
 def run_mix(root: Path, round0: tuple, config: IterationConfig, notes: list, log) -> list:
     """Every mix round after ``round0`` (models, data, suite); returns each round's suite, round 0's first."""
-    models0, base, suite = round0
+    models, base, suite = round0
     mix, suites = dict(DEFAULT_MIX), [suite]
     for r in range(1, config.rounds + 1):
-        choice = next_mix_round(failures_by_level(suites[-1], models0), mix, COURSE_ONLY)
+        choice = next_mix_round(failures_by_level(suites[-1], models), mix, COURSE_ONLY)
         notes.append(f"mix round {r}: from round {r - 1}'s failures, {choice.why}; mix {choice.mix}")
-        models = mix_round(root / "mix", r, choice, base, list(models0), config, log)
+        models = mix_round(root / "mix", r, choice, base, models, config, log)
         suites.append(_evaluate(models, root / "mix" / f"round-{r}", config, log))
         mix = choice.mix
     return suites
 
 
 def dagger_plan(checkpoint: str, failures: dict, r: int, config: IterationConfig) -> DaggerPlan:
-    """Round ``r``'s rollouts for one model: half the preset's recording, in at least
+    """Round ``r``'s rollouts for one model: the preset's ``round_frames``, in at least
     ``DAGGER_MIN_ROLLOUTS`` episodes of the preset's episode length at most, on the levels it failed on."""
     sizes = config.sizes
-    frames = sizes.collect_steps // 2
+    frames = sizes.round_frames
     rollouts = max(DAGGER_MIN_ROLLOUTS, math.ceil(frames / (sizes.episode_seconds * SIMULATION_HZ)))
     return DaggerPlan(checkpoint, dagger_levels(failures, rollouts), frames / (rollouts * SIMULATION_HZ),
                       beta_schedule(r), DAGGER_SEED_BASE + 1000 * (r - 1), sizes.vehicles_count, config.view,
@@ -237,7 +247,7 @@ def run_dagger(root: Path, round0: tuple, config: IterationConfig, notes: list, 
             log(f"      dagger round {r}: {kind} drives (beta {plan.beta:g}) on {plan.levels}, the expert labels")
             record_dagger(root / "dagger" / f"round-{r}" / f"{kind}-data", plan)
             every = [base] + [root / "dagger" / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
-            trained[kind] = _train(every, kind, root / "dagger" / f"round-{r}" / kind, config, log)
+            trained[kind] = _train(every, kind, root / "dagger" / f"round-{r}" / kind, config, log, ckpt)
         models = trained
         suites.append(_evaluate(models, root / "dagger" / f"round-{r}", config, log))
     return suites
@@ -248,7 +258,7 @@ def run_iterations(out, base_models: dict, config: IterationConfig = IterationCo
     ``out/data``) are round 0 at a preset without ``first_run_frames``; at one with it only their
     kinds are read and round 0 is a first run (:func:`first_run`)."""
     out = Path(out)
-    root = iterations_folder(out, config.levels, base_models)
+    root = iterations_folder(out, config.levels, base_models, config.warm_start)
     root.mkdir(parents=True, exist_ok=True)
     round0 = first_run(out, root, base_models, config, log)
     notes = [round0_note(config)]

@@ -21,8 +21,8 @@ from ..learn.diagnose import diagnose_checkpoint
 from ..learn.train import TrainConfig, prepare_indices
 from ..learn.train_one import train_one
 from ..learn.weights import cache_path
-from ..presets import (DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Preset, claim_run_folder, default_workers,
-                       get_preset)
+from ..presets import (DEFAULT_VIEW, STEERING_GAIN, THROTTLE_CAP, Fig9Scope, Preset, claim_run_folder,
+                       default_workers, get_preset)
 from ..record.collect import collect
 from ..record.config import CollectConfig
 from ..report.figures import display_name
@@ -41,7 +41,8 @@ class PipelineConfig:
     its ImageNet ``weights`` (default: torchvision's cache) or, when ``allow_random_init``, with
     random filters; ``gain`` and ``cap`` are the paper's inference rule on the benchmark ``levels``
     (None: the preset's suite), run by ``workers`` processes (None: one per CPU core, at most 4);
-    ``iterations`` rounds of each of ``ways`` then improve the data, scored on ``iteration_levels``."""
+    ``iterations`` rounds of each of ``ways`` then improve the data, scored on ``iteration_levels``,
+    each later round warm-started from the last one's weights unless ``warm_start`` is False."""
 
     preset: Preset | str | None = None
     seed: int = 0
@@ -54,7 +55,8 @@ class PipelineConfig:
     workers: int | None = None
     iterations: int = 0
     ways: tuple = WAYS
-    iteration_levels: str = "cruise,traffic,curves"
+    iteration_levels: str = Fig9Scope().levels
+    warm_start: bool = True
     progress: bool = True
 
     @property
@@ -72,7 +74,7 @@ class PipelineConfig:
     def iteration(self) -> IterationConfig:
         return IterationConfig(rounds=self.iterations, ways=self.ways, levels=self.iteration_levels,
                                preset=self.sizes, seed=self.seed, view=self.view, workers=self.worker_count,
-                               progress=self.progress)
+                               progress=self.progress, warm_start=self.warm_start)
 
 
 def plan_models(weights=None, allow_random_init: bool = False) -> tuple[list, list]:

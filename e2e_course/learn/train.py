@@ -54,7 +54,7 @@ from .checkpoint import (
 from .device import pick_device
 from .distributed import Context, all_finite, barrier, context, reduction_device, start, stop, sum_all, wrap
 from .features import Backbone, CacheSettings, cached_features, variant_labels
-from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer
+from .models import DISPLAY_NAMES, build_model, count_parameters, is_transfer, model_kind
 from .weights import load_backbone_weights
 
 # The colour pipeline per model (notebook 03 explains the choice for the transfer models).
@@ -95,6 +95,8 @@ class TrainConfig:
     feature_cache: bool = True            # transfer models: train the head on cached features
     variants: tuple = ("original", "flip", "dark", "flip_dark")   # the Augmenter's flip and darken
     weights: str | None = None            # a backbone weights file (default: torchvision's cache / the package)
+    init: str | None = None               # warm start: a checkpoint of the same model whose trained weights
+                                          # start the run (Fig. 9's rounds, notebook 04); None: fresh weights
     allow_random_init: bool = False
     num_workers: int | None = None        # None: reader processes and pinned memory on CUDA, none elsewhere
     device: str | None = None             # None or "auto": CUDA, then Apple's mps, then CPU
@@ -376,6 +378,19 @@ def _load_for_resume(last_path: Path) -> dict:
         raise CorruptCheckpoint(f"{exc}; {how}") from None
 
 
+def warm_start(model, checkpoint, preprocess: dict, weights, log=print) -> None:
+    """Start ``model`` from the trained weights of ``checkpoint`` (the same kind, pre-processing and
+    backbone weights; any dataset): the previous round's model in Fig. 9's rounds (notebook 04)."""
+    ckpt = load_checkpoint(checkpoint)
+    check_compatible(ckpt["meta"], checkpoint, model_kind=model_kind(model), preprocess=preprocess)
+    if ckpt["meta"].get("weights") != weights:
+        raise CheckpointError(f"{checkpoint}: trained with backbone weights {ckpt['meta'].get('weights')}, "
+                              f"this run has {weights}")
+    load_trained_state(model, ckpt["state_dict"], checkpoint)
+    if log:
+        log(f"warm start from {shown(checkpoint)} (epoch {ckpt['meta'].get('epoch')})")
+
+
 def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=print) -> TrainState:
     """Model and optimiser from ``last.pt`` (checked against this run's settings) and the run's state."""
     ckpt = _load_for_resume(last_path)
@@ -566,6 +581,8 @@ def _train(ds, cfg: TrainConfig, run_dir: Path, session: Session, resume: bool, 
                                                                 "dataset_hash": mhash, **common}, log)
     elif resume and log:
         log(f"{shown(run_dir)}: nothing to resume (no last.pt); starting a new run")
+    if cfg.init and not state.history:
+        warm_start(model, cfg.init, pre.to_dict(), common["weights"], log)
     inputs = (feature_inputs(model, frames, cfg, weights_info, session) if cached
               else frame_inputs(model, frames, cfg, session))
     info = _run_info(cfg, model, frames, session, inputs, {"weights_info": weights_info, "dataset_hash": mhash,
