@@ -105,3 +105,10 @@ def test_scenarios_are_one_table_of_named_overrides():
         assert check_scenario(dict(s), where=s.name) == dict(s) and s.doc
     assert {**LEVELS["curves"]} == {"curve_radius_scale": 0.5, "s_bends": True} == dict(CONDITIONS["tight curves"])
     assert all(set(p.collect_conditions) <= set(CONDITIONS) for p in PRESETS.values())
+
+
+def test_a_model_is_not_driven_on_black_frames():
+    spec = {"kind": "model", "checkpoint": "unused.pt", "gain": 1.5, "cap": 0.6}
+    with pytest.raises(ValueError, match="job 'model': frames=False gives black frames, and a model driving on them "
+                                         "is blind"):
+        run_job(job("cruise", spec))

@@ -9,7 +9,8 @@ import torch
 from e2e_course import presets
 from e2e_course.cli import main
 from e2e_course.data.dataset import open_dataset
-from e2e_course.experiments.iterations import IterationConfig, IterationError, mix_round, run_iterations
+from e2e_course.experiments.iterations import (IterationConfig, IterationError, iterations_folder, mix_round,
+                                              run_iterations)
 from e2e_course.experiments.pipeline import PipelineConfig, run_pipeline
 from e2e_course.experiments.next_round import (ROUND_RULES, dagger_levels, next_mix_round, rule_for,
                                                 weighted_cycle)
@@ -127,6 +128,8 @@ def test_both_ways_keep_their_rounds_resume_and_a_finished_run_writes_nothing(ba
     round0 = json.loads((tmp_path / "pilotnet" / "history.json").read_text())["info"]
     assert hist["info"]["val_frames"] == round0["val_frames"]
     assert hist["info"]["train_frames"] > round0["train_frames"]        # every added frame trains
+    warm = hist["info"]["train_config"]
+    assert warm["init"] == models["pilotnet"] and warm["epochs"] == max(1, p.epochs // 2)   # from round 0's weights
     report = (root / "report.md").read_text()
     assert "round 1" in report and "## Per level" in report and "paired on the same seeds" in report
     assert (root / "fig9-levels.png").read_bytes()[:4] == b"\x89PNG"
@@ -152,6 +155,17 @@ def test_round0_is_a_first_run_in_the_iterations_folder(base, tmp_path):
     assert fig["notes"][0].startswith("round 0: a first run, 45 frames recorded on the course alone")
     assert presets.PRESETS["laptop"].first_run_frames == presets.PRESETS["laptop"].collect_frames // 3
     assert presets.PRESETS["quick"].first_run_frames is None
+
+
+def test_rounds_from_scratch_keep_a_folder_of_their_own(tmp_path):
+    levels, models = "cruise,traffic,curves", ("pilotnet", "efficientnet_lite0")
+    assert iterations_folder(tmp_path, levels, models) == tmp_path / "iterations"
+    assert iterations_folder(tmp_path, levels, models, warm_start=False) == tmp_path / "iterations-from-scratch"
+    assert iterations_folder(tmp_path, "cruise", ["pilotnet"], False) == tmp_path / "iterations-cruise-pilotnet-from-scratch"
+    assert PipelineConfig(preset="quick", iterations=1).iteration().warm_start
+    assert not PipelineConfig(preset="quick", iterations=1, warm_start=False).iteration().warm_start
+    laptop = presets.PRESETS["laptop"]
+    assert laptop.round_frames == laptop.first_run_frames // 2 and presets.PRESETS["quick"].round_frames == 1_500
 
 
 def test_the_pipeline_checks_its_iterations_before_it_records_anything(tmp_path):

@@ -130,3 +130,19 @@ def test_cli_train(data, tmp_path, capsys):
     assert "already holds a run" in capsys.readouterr().err
     assert cli.main(args[:-1] + ["--resume", "--epochs", "2", "--no-progress"]) == 0
     assert load_checkpoint(tmp_path / "cli" / "last.pt")["meta"]["epoch"] == 2
+
+
+def test_a_warm_start_begins_from_the_checkpoints_weights(data, tmp_path):
+    first = train(data, "pilotnet", tmp_path / "first", epochs=2, patience=10, **FAST)
+    still = train(data, "pilotnet", tmp_path / "still", epochs=1, lr=0.0, init=str(first.best_checkpoint), **FAST)
+    a, b = (load_checkpoint(r.best_checkpoint)["state_dict"] for r in (first, still))
+    weights = [k for k in a if "running" not in k and "num_batches" not in k]     # BatchNorm's statistics still move
+    assert weights and all(torch.equal(a[k], b[k]) for k in weights)            # lr 0: not one weight moved
+    fresh = train(data, "pilotnet", tmp_path / "fresh", epochs=1, lr=0.0, **FAST)
+    assert not all(torch.equal(a[k], load_checkpoint(fresh.best_checkpoint)["state_dict"][k]) for k in weights)
+    assert json.loads((tmp_path / "still" / "history.json").read_text())["info"]["train_config"]["init"] == \
+        str(first.best_checkpoint)
+    with pytest.raises(CheckpointError, match="pre-processing differs .*colour"):
+        train(data, "pilotnet", tmp_path / "rgb", epochs=1, colour="rgb", init=str(first.best_checkpoint), **FAST)
+    with pytest.raises(CheckpointError, match="no such checkpoint file"):
+        train(data, "pilotnet", tmp_path / "none", epochs=1, init=str(tmp_path / "missing.pt"), **FAST)

@@ -147,6 +147,21 @@ def iterations_folder(out: Path, levels, models, warm_start: bool = True) -> Pat
     return out / f"iterations-{'+'.join(names)}-{'+'.join(models)}{scratch}"
 
 
+def round_folder(out, root: Path, sizes: Preset, way: str, r: int) -> Path:
+    """Where round ``r`` of ``way`` keeps its ``eval/``: round 0, shared by both ways, in the first
+    run's folder (or, without ``first_run_frames``, the pipeline's run ``out``)."""
+    if r:
+        return root / way / f"round-{r}"
+    return root / "round-0" if sizes.first_run_frames is not None else Path(out)
+
+
+def round_data(root: Path, base: Path, way: str, r: int, kind: str | None = None) -> list:
+    """The dataset folders round ``r`` of ``way`` trains on: round 0's ``base``, then what each round
+    added (a mix round's expert frames; a DAgger round's, ``kind``'s own rollouts)."""
+    added = "data" if way == "mix" else f"{kind}-data"
+    return [Path(base)] + [root / way / f"round-{k}" / added for k in range(1, r + 1)]
+
+
 def _collect_once(data: Path, config: CollectConfig) -> None:
     """Record ``config`` into ``data`` unless it holds its frames already (then nothing is touched)."""
     if frames_in(data) < config.frames:
@@ -203,7 +218,7 @@ def mix_round(root: Path, r: int, choice, base_data, models: dict, config: Itera
     _collect_once(data, CollectConfig.from_preset(
         config.sizes, frames=frames, seed=MIX_SEED_BASE * r, mix=choice.mix, conditions=choice.conditions,
         view=config.view, progress=config.progress))
-    every = [base_data] + [root / f"round-{k}" / "data" for k in range(1, r + 1)]
+    every = round_data(root.parent, base_data, "mix", r)
     return {k: _train(every, k, root / f"round-{r}" / k, config, log, last) for k, last in models.items()}
 
 
@@ -246,7 +261,7 @@ def run_dagger(root: Path, round0: tuple, config: IterationConfig, notes: list, 
                          f"per level {plan.levels} (where round {r - 1}'s model failed)")
             log(f"      dagger round {r}: {kind} drives (beta {plan.beta:g}) on {plan.levels}, the expert labels")
             record_dagger(root / "dagger" / f"round-{r}" / f"{kind}-data", plan)
-            every = [base] + [root / "dagger" / f"round-{k}" / f"{kind}-data" for k in range(1, r + 1)]
+            every = round_data(root, base, "dagger", r, kind)
             trained[kind] = _train(every, kind, root / "dagger" / f"round-{r}" / kind, config, log, ckpt)
         models = trained
         suites.append(_evaluate(models, root / "dagger" / f"round-{r}", config, log))
