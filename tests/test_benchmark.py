@@ -51,7 +51,7 @@ def test_the_standard_suite_keeps_its_six_levels_and_their_seeds_and_hard_comes_
     assert SUITES["standard"] == standard and list(LEVELS)[:6] == list(standard)
     assert [LEVELS[n].seeds(2) for n in standard] == [[10_000 + 1_000 * k, 10_001 + 1_000 * k] for k in range(6)]
     assert set(SUITES["hard"]) == set(LEVELS) - set(standard) and len(SUITES["hard"]) >= 3
-    assert LEVELS["narrow"]["lane_width"] == 2.75 and {**LEVELS["rush-hour"]} == {
+    assert LEVELS["narrow"]["lane_width"] == 2.5 and {**LEVELS["rush-hour"]} == {
         "vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}
 
 

@@ -178,7 +178,6 @@ def _levels(*levels: tuple) -> tuple:
                  for k, (name, doc, settings) in enumerate(levels))
 
 
-NARROW = {"lane_width": 2.75}    # two hard levels share it
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("course", "collect", "the preset's traffic on the curved course"),
     Scenario("dense traffic", "collect", "30 cars at 14-22 m/s; neighbours cut in ahead 4 times a minute",
@@ -202,8 +201,9 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
          {"lanes_count": 3, "lane_width": 3.5}),
         # the hard suite, after the standard levels so that their held-out seeds stay where they were
         ("narrow-traffic", "lanes of 2.75 m in the traffic level's cars (35 at 14-20 m/s), cutting in 8 a minute",
-         {**NARROW, "vehicles_count": 35, "traffic_speed": [14.0, 20.0], "cut_in_rate": 8.0}),
-        ("narrow", "lanes of 2.75 m instead of 4 m: 0.75 m between two cars on their lane centres", NARROW),
+         {"lane_width": 2.75, "vehicles_count": 35, "traffic_speed": [14.0, 20.0], "cut_in_rate": 8.0}),
+        ("narrow", "lanes of 2.5 m instead of 4 m: half a metre between two cars on their lane centres",
+         {"lane_width": 2.5}),
         ("rush-hour", "rush hour: 45 cars at 10-16 m/s; neighbours cut in ahead 8 times a minute",
          {"vehicles_count": 45, "traffic_speed": [10.0, 16.0], "cut_in_rate": 8.0}),
     ),
