@@ -134,7 +134,7 @@ def test_cli_train(data, tmp_path, capsys):
 
 def test_a_warm_start_begins_from_the_checkpoints_weights(data, tmp_path):
     first = train(data, "pilotnet", tmp_path / "first", epochs=2, patience=10, **FAST)
-    still = train(data, "pilotnet", tmp_path / "still", epochs=1, lr=0.0, init=str(first.best_checkpoint), **FAST)
+    still = train(data, "pilotnet", tmp_path / "still", epochs=1, lr=0.0, init=first.best_checkpoint, **FAST)   # a Path
     a, b = (load_checkpoint(r.best_checkpoint)["state_dict"] for r in (first, still))
     weights = [k for k in a if "running" not in k and "num_batches" not in k]     # BatchNorm's statistics still move
     assert weights and all(torch.equal(a[k], b[k]) for k in weights)            # lr 0: not one weight moved

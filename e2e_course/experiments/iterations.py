@@ -131,7 +131,7 @@ def _train(data: list, kind, run_dir, config: IterationConfig, log, previous: st
     """Train on round 0's data (split and capped as round 0 was, so every round validates on the
     same frames) plus every frame the rounds added (all of them train); with ``previous`` (the last
     round's checkpoint) and ``config.warm_start``, from its weights for half the preset's epochs."""
-    warm = dict(init=previous, epochs=max(1, config.sizes.epochs // 2)) if previous and config.warm_start else {}
+    warm = dict(init=str(previous), epochs=max(1, config.sizes.epochs // 2)) if previous and config.warm_start else {}
     train = TrainConfig.from_preset(config.sizes, model=kind, seed=config.seed, split_folders=1, **warm)
     return train_one(data, run_dir, train, config.progress, log)["checkpoint"]
 

@@ -119,6 +119,7 @@ class TrainConfig:
         d = asdict(self)
         d["variants"] = list(self.variants)
         d["device"] = None if self.device is None else str(self.device)
+        d["init"] = None if self.init is None else str(self.init)
         return d
 
 
