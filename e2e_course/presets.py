@@ -46,6 +46,7 @@ class Fig9Scope:
     rounds: int = 3
     levels: str = "cruise,traffic,curves"
     models: tuple = ("pilotnet", "efficientnet_lite0")
+    ways: tuple = ("mix", "dagger")
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", collect_frames=3_000, episode_seconds=30, train_frames=2_500, val_frames=500,
                     epochs=5, batch_size=64, patience=3, eval_episodes=6, eval_seconds=30,
                     vehicles_count=12, collect_conditions=COURSE_AND_CURVES, suite="quick",
-                    fig9=Fig9Scope(rounds=1, levels="cruise", models=("pilotnet",))),
+                    fig9=Fig9Scope(rounds=1, levels="cruise", models=("pilotnet",), ways=("mix",))),
     "laptop": Preset("laptop", collect_frames=18_000, episode_seconds=60, train_frames=10_000,
                      val_frames=2_000, epochs=8, batch_size=128, patience=3, eval_episodes=10,
                      eval_seconds=90, vehicles_count=20, collect_conditions=EVERY_CONDITION, first_run_frames=6_000),

@@ -11,7 +11,7 @@ from e2e_course.cli import main
 from e2e_course.data.dataset import open_dataset
 from e2e_course.experiments.iterations import (IterationConfig, IterationError, iterations_folder, mix_round,
                                               run_iterations)
-from e2e_course.experiments.pipeline import PipelineConfig, run_pipeline
+from e2e_course.experiments.pipeline import PipelineConfig, plan_models, run_pipeline
 from e2e_course.experiments.next_round import (ROUND_RULES, dagger_levels, next_mix_round, rule_for,
                                                 weighted_cycle)
 from e2e_course.learn.train import TrainConfig
@@ -166,6 +166,13 @@ def test_rounds_from_scratch_keep_a_folder_of_their_own(tmp_path):
     assert not PipelineConfig(preset="quick", iterations=1, warm_start=False).iteration().warm_start
     laptop = presets.PRESETS["laptop"]
     assert laptop.round_frames == laptop.first_run_frames // 2 and presets.PRESETS["quick"].round_frames == 1_500
+
+
+def test_notebook_04_finds_the_laptop_fig9_that_the_pipeline_command_makes():
+    scope = presets.PRESETS["laptop"].fig9
+    made = PipelineConfig(preset="laptop", iterations=3).iteration()        # e2e-course pipeline --iterations 3
+    assert (made.rounds, made.ways, made.levels, made.warm_start) == (scope.rounds, scope.ways, scope.levels, True)
+    assert set(scope.models) <= set(plan_models()[0])                      # models every pipeline run trains
 
 
 def test_the_pipeline_checks_its_iterations_before_it_records_anything(tmp_path):

@@ -22,7 +22,7 @@ def add_arguments(p) -> None:
                    help="evaluation worker processes (default: one per CPU core, at most 4)")
     p.add_argument("--iterations", type=ROUNDS, default=0, metavar="K",
                    help=f"then K rounds of improving the data, the paper's Fig. 9 ({ROUNDS.describe()}; default 0)")
-    p.add_argument("--ways", type=ways, default="mix,dagger",
+    p.add_argument("--ways", type=ways, default=",".join(Fig9Scope().ways),
                    help="how rounds improve the data: mix (the paper's strategy re-tuning), dagger, or both (default)")
     p.add_argument("--iteration-levels", type=iteration_levels, default=Fig9Scope().levels,
                    help=f"levels each round is scored on (a suite name or a comma list; default {Fig9Scope().levels})")
