@@ -8,7 +8,7 @@ seeds (notebook 04, section 6).
 Reads the finished round from ``<run>/iterations`` (made by ``e2e-course pipeline --preset laptop
 --iterations 3 --out runs/laptop``): its warm checkpoint, training time and evaluation. Trains the
 from-scratch model into ``<run>/bench/warm-start/`` (resumable; a rerun reuses it) and evaluates it
-on the same seeds. Prints, per model, training wall time and epochs, best validation loss (round
+on the same seeds. Prints, per model, training time (a transfer model's feature pass apart) and epochs, best validation loss (round
 0's validation frames), and per level the autonomy of each with the paired difference.
 """
 from __future__ import annotations
@@ -53,9 +53,9 @@ def main() -> None:
         scratch = train_one(data, out / kind, config, progress=True, log=print)
         run_suite({kind: model_spec(scratch["checkpoint"])}, evaluation, out, log=print)
         warm = read_done(warm_dir)
-        rows.append((display_name(kind), "warm start", warm["seconds"], len(warm["history"]), warm["best_val_loss"]))
-        rows.append((display_name(kind), "from scratch", scratch["seconds"], len(scratch["history"]),
-                     scratch["best_val_loss"]))
+        for how, done in (("warm start", warm), ("from scratch", scratch)):
+            rows.append((display_name(kind), how, done["seconds"] - done["feature_seconds"], done["feature_seconds"],
+                         len(done["history"]), done["best_val_loss"]))
         for level in level_names(levels):
             a, b = (json.loads((folder / "eval" / level / f"{kind}.json").read_text())
                     for folder in (warm_dir.parent, out))
@@ -63,12 +63,14 @@ def main() -> None:
             verdicts.append((display_name(kind), level, a["autonomy_percent"], b["autonomy_percent"],
                              c.differences["autonomy_percent"].verdict))
     print(f"\n{args.way} round {args.round} of {root} ({preset.name} preset), CPU: {cpu_name()}\n")
-    print("| model | training | wall s | epochs run | best val loss |\n|---|---|---:|---:|---:|")
-    for name, how, wall, epochs, loss in rows:
-        print(f"| {name} | {how} | {wall:.0f} | {epochs} | {loss:.4f} |")
+    print("| model | training | training s | feature pass s | epochs run | best val loss |\n"
+          "|---|---|---:|---:|---:|---:|")
+    for name, how, wall, features, epochs, loss in rows:
+        print(f"| {name} | {how} | {wall:.0f} | {features:.0f} | {epochs} | {loss:.4f} |")
     for name in dict.fromkeys(r[0] for r in rows):
         w, s = (r[2] for r in rows if r[0] == name)
-        print(f"{name}: warm start trains in {w / s:.2f}x the from-scratch time")
+        print(f"{name}: warm start trains in {w / s:.2f}x the from-scratch time (feature pass apart: it depends on "
+              "what the cache already holds, not on the start)")
     print(f"\n| model | level | warm autonomy % | from scratch % | paired, {evaluation.episodes} episodes of "
           f"{evaluation.seconds:g} s |\n|---|---|---:|---:|---|")
     for name, level, a, b, verdict in verdicts:
