@@ -53,7 +53,8 @@ def main() -> None:
     scope = Fig9Scope()
     root = iterations_folder(args.run, scope.levels, scope.models)
     start = (root / "round-0" / "data" / ".writer.lock").stat().st_mtime
-    print(f"Fig. 9 run in {root}, CPU: {cpu_name()}\n\n| round | stage | wall s | training's own s |\n|---|---|---:|---:|")
+    print(f"Fig. 9 run in {root}, CPU: {cpu_name()}\n")
+    print("| round | stage | wall s | training's own s |\n|---|---|---:|---:|")
     per_round, last = {}, start
     for rnd, stage, path in stages(root, scope.models):
         end = ended(path)

@@ -8,8 +8,9 @@ seeds (notebook 04, section 6).
 Reads the finished round from ``<run>/iterations`` (made by ``e2e-course pipeline --preset laptop
 --iterations 3 --out runs/laptop``): its warm checkpoint, training time and evaluation. Trains the
 from-scratch model into ``<run>/bench/warm-start/`` (resumable; a rerun reuses it) and evaluates it
-on the same seeds. Prints, per model, training time (a transfer model's feature pass apart) and epochs, best validation loss (round
-0's validation frames), and per level the autonomy of each with the paired difference.
+on the same seeds. Prints, per model, training time (a transfer model's feature pass apart) and
+epochs, best validation loss (round 0's validation frames), and per level the autonomy of each with
+the paired difference.
 """
 from __future__ import annotations
 

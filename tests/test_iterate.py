@@ -161,7 +161,8 @@ def test_rounds_from_scratch_keep_a_folder_of_their_own(tmp_path):
     levels, models = "cruise,traffic,curves", ("pilotnet", "efficientnet_lite0")
     assert iterations_folder(tmp_path, levels, models) == tmp_path / "iterations"
     assert iterations_folder(tmp_path, levels, models, warm_start=False) == tmp_path / "iterations-from-scratch"
-    assert iterations_folder(tmp_path, "cruise", ["pilotnet"], False) == tmp_path / "iterations-cruise-pilotnet-from-scratch"
+    scratch = iterations_folder(tmp_path, "cruise", ["pilotnet"], False)
+    assert scratch == tmp_path / "iterations-cruise-pilotnet-from-scratch"
     assert PipelineConfig(preset="quick", iterations=1).iteration().warm_start
     assert not PipelineConfig(preset="quick", iterations=1, warm_start=False).iteration().warm_start
     laptop = presets.PRESETS["laptop"]

@@ -78,7 +78,8 @@ def run_job(job: dict) -> dict:
     job that runs again drives only the seeds not written yet."""
 
     if job["spec"]["kind"] == "model" and not job.get("frames", True):
-        raise ValueError(f"job {job['driver']!r}: frames=False gives black frames, and a model driving on them is blind")
+        raise ValueError(f"job {job['driver']!r}: frames=False gives black frames, and a model driving on them "
+                         "is blind")
     if job.get("threads"):
         torch.set_num_threads(job["threads"])
     t0 = time.perf_counter()

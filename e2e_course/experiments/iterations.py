@@ -16,14 +16,15 @@ Each later round adds the preset's ``round_frames``, half a first run:
   and the collection conditions of the next (:mod:`~e2e_course.experiments.next_round`: rear-ends
   -> braking in dense traffic, departures on curves -> recovery on tight curves, ...), and the
   expert records that many frames with them;
-* ``dagger`` (Ross et al. 2011): each model drives that many frames in several episodes on their own seeds in the
-  conditions of the levels it failed on, mixed with the expert at ``beta = 0.5^round``, and the
-  expert labels every frame it visits (:mod:`~e2e_course.experiments.dagger`, batched).
+* ``dagger`` (Ross et al. 2011): each model drives that many frames in several episodes on their own
+  seeds in the conditions of the levels it failed on, mixed with the expert at ``beta = 0.5^round``,
+  and the expert labels every frame it visits (:mod:`~e2e_course.experiments.dagger`, batched).
 
 Each round's data, checkpoints and metrics stay under ``out/iterations`` (a folder named after the
-levels and models when they are not the default ones, and "-from-scratch" without warm starts), so the run resumes, and a finished run
-writes nothing when it runs again. ``fig9.json`` and ``report.md`` give each round per level and
-pooled, with 95 % intervals, the last round against round 0 paired per level, and each round's notes.
+levels and models when they are not the default ones, and "-from-scratch" without warm starts), so
+the run resumes, and a finished run writes nothing when it runs again. ``fig9.json`` and
+``report.md`` give each round per level and pooled, with 95 % intervals, the last round against
+round 0 paired per level, and each round's notes.
 """
 from __future__ import annotations
 
