@@ -7,6 +7,7 @@ from fakes import LearnableBackend, record_labelled
 import e2e_course.learn.train as train_mod
 from e2e_course import cli
 from e2e_course.learn.checkpoint import CheckpointError, load_checkpoint, load_model
+from e2e_course.data.balance import BalanceConfig
 from e2e_course.data.dataset import DatasetError
 from e2e_course.learn.models import vgg19_features
 from e2e_course.data.preprocess import PreprocessConfig, preprocess
@@ -119,6 +120,10 @@ def test_vgg19_head_on_cached_features(tmp_path, monkeypatch):
     r2 = train(small, "vgg19", tmp_path / "vgg2", **kw)
     assert r2.feature_seconds == 0 and "original: hit" in r2.info["feature_cache"]
     assert r2.history[-1]["val_loss"] == pytest.approx(r.history[-1]["val_loss"], rel=1e-5)
+    # other balancing (a round's new mix) trains on other frames of the same pool: still every hit
+    r3 = train(small, "vgg19", tmp_path / "vgg3", **kw, balance=BalanceConfig(drop_straight=1.0))
+    assert r3.info["train_frames"] < r.info["train_frames"]
+    assert r3.feature_seconds == 0 and "miss" not in r3.info["feature_cache"]
 
 
 def test_cli_train(data, tmp_path, capsys):

@@ -130,26 +130,34 @@ def _subset(idx: np.ndarray, n: int | None, seed: int) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(idx, size=n, replace=False))
 
 
-def prepare_indices(ds, config: TrainConfig):
-    """(train indices after balancing, val indices, balance report): the frames every model shares.
-
-    Episode-level split at the train:val ratio; each side capped at the frame counts (random
-    frames within the side); balancing on the training side only. With ``split_folders=N`` only
-    the first N folders are split and capped; every frame of a later folder trains (the data a
-    round of notebook 04's iterations adds), so every round validates on the same frames.
-    """
+def split_indices(ds, config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(training pool before balancing, val indices): episode-level split at the train:val ratio,
+    each side capped at the frame counts (random frames within the side). With ``split_folders=N``
+    only the first N folders are split and capped; every frame of a later folder trains (the data a
+    round of notebook 04's iterations adds), so every round validates on the same frames."""
     ratio = (config.train_frames or 70_000, config.val_frames or 15_000)
     pool, added = None, np.zeros(0, np.int64)
     if config.split_folders is not None:
         folder = ds.folder_of_frames()
         pool, added = np.flatnonzero(folder < config.split_folders), np.flatnonzero(folder >= config.split_folders)
     split = split_by_episode(ds, val_fraction=config.val_fraction, ratio=ratio, seed=config.seed, indices=pool)
-    train_idx = np.union1d(_subset(split.train, config.train_frames, config.seed), added)
-    val_idx = _subset(split.val, config.val_frames, config.seed + 1)
-    report = None
-    if config.balance is not None:
-        train_idx, report = balance(ds.controls, ds.strategies, config.balance, seed=config.seed, indices=train_idx)
+    return (np.union1d(_subset(split.train, config.train_frames, config.seed), added),
+            _subset(split.val, config.val_frames, config.seed + 1))
+
+
+def prepare_indices(ds, config: TrainConfig):
+    """(train indices after balancing, val indices, balance report): the frames every model shares.
+    :func:`split_indices`, then balancing on the training side only."""
+    pool, val_idx = split_indices(ds, config)
+    train_idx, report = balanced(ds, pool, config)
     return train_idx, val_idx, report
+
+
+def balanced(ds, pool: np.ndarray, config: TrainConfig):
+    """(balanced training indices, balance report or None without ``config.balance``)."""
+    if config.balance is None:
+        return pool, None
+    return balance(ds.controls, ds.strategies, config.balance, seed=config.seed, indices=pool)
 
 
 # -- 3. the network ------------------------------------------------------------------------------------
@@ -205,6 +213,7 @@ class Frames:
     val_idx: np.ndarray
     pre: PreprocessConfig
     augmenter: Augmenter
+    pool: np.ndarray | None = None     # the training side before balancing (None: train_idx)
 
 
 @dataclass(frozen=True)
@@ -279,6 +288,12 @@ def variant_probabilities(variants, aug: Augmenter) -> dict:
     return {v: p[v] for v in variants if p[v] > 0}
 
 
+def augment_pool(frames: Frames) -> np.ndarray:
+    """The frames whose augmented features are cached: the training side before balancing, so
+    a round that adds a folder and so rebalances every folder still finds the old folders' features."""
+    return frames.train_idx if frames.pool is None else frames.pool
+
+
 def feature_inputs(model, frames: Frames, config: TrainConfig, weights_info, session: Session = Session()) -> Inputs:
     """Batches of cached frozen-backbone features: only the head trains (notebook 03, section 6)."""
     aug, ctx, device = frames.augmenter, session.ctx, session.device
@@ -288,7 +303,7 @@ def feature_inputs(model, frames: Frames, config: TrainConfig, weights_info, ses
     if not ctx.main:
         barrier(ctx)                   # rank 0 computes and writes the cache; the others then read it
     fs = cached_features(frames.ds, Backbone(model.features, weights_info.identity, net=config.model), frames.pre,
-                         variants=config.variants, augment_indices=frames.train_idx, dark_range=aug.darken_range,
+                         variants=config.variants, augment_indices=augment_pool(frames), dark_range=aug.darken_range,
                          settings=CacheSettings(session.cache_dir, device=device, progress=session.progress,
                                                 log=session.log))
     if ctx.main:
@@ -566,8 +581,9 @@ def _run_info(cfg: TrainConfig, model, frames: Frames, session: Session, inputs:
 def _train(ds, cfg: TrainConfig, run_dir: Path, session: Session, resume: bool, t_start: float) -> TrainResult:
     ctx, log = session.ctx, session.log
     pre, mhash = preprocess_for(cfg.model, ds, cfg.colour), dataset_hash(ds.manifest)
-    train_idx, val_idx, _ = prepare_indices(ds, cfg)
-    frames = Frames(ds, train_idx, val_idx, pre, cfg.augment or Augmenter.for_view(dataset_view(ds.manifest)))
+    pool, val_idx = split_indices(ds, cfg)
+    train_idx, _ = balanced(ds, pool, cfg)
+    frames = Frames(ds, train_idx, val_idx, pre, cfg.augment or Augmenter.for_view(dataset_view(ds.manifest)), pool)
     model, weights_info = build_model_for(cfg, log)
     model.to(session.device)
     if ctx.main:
