@@ -14,7 +14,7 @@ from e2e_course.experiments.iterations import (IterationConfig, IterationError, 
 from e2e_course.experiments.pipeline import PipelineConfig, plan_models, run_pipeline
 from e2e_course.experiments.next_round import (ROUND_RULES, dagger_levels, next_mix_round, rule_for,
                                                 weighted_cycle)
-from e2e_course.learn.train import TrainConfig
+from e2e_course.learn.train import TrainConfig, TrainError
 from e2e_course.learn.train_one import train_one
 from e2e_course.record.collect import collect
 from e2e_course.record.config import CollectConfig
@@ -155,6 +155,21 @@ def test_round0_is_a_first_run_in_the_iterations_folder(base, tmp_path):
     assert fig["notes"][0].startswith("round 0: a first run, 45 frames recorded on the course alone")
     assert presets.PRESETS["laptop"].first_run_frames == presets.PRESETS["laptop"].collect_frames // 3
     assert presets.PRESETS["quick"].first_run_frames is None
+
+
+def test_a_finished_run_is_reused_only_with_the_settings_it_was_trained_with(base, tmp_path):
+    preset, models = base
+    run, quiet = tmp_path / "pilotnet", (lambda m: None)
+    before = every_file(run)
+    same = train_one(tmp_path / "data", run, TrainConfig.from_preset(preset, model="pilotnet", patience=9),
+                     progress=False, log=quiet)
+    assert same["checkpoint"] == models["pilotnet"]
+    for change, named in [({"epochs": 2}, "epochs=1, asked for 2"), ({"init": models["pilotnet"]}, "warm start"),
+                          ({"balance": None}, "balance=")]:
+        config = TrainConfig.from_preset(preset, model="pilotnet", **change)
+        with pytest.raises(TrainError, match=named):
+            train_one(tmp_path / "data", run, config, progress=False, log=quiet)
+    assert every_file(run) == before
 
 
 def test_rounds_from_scratch_keep_a_folder_of_their_own(tmp_path):
