@@ -17,9 +17,8 @@ import json
 from pathlib import Path
 
 from e2e_course.experiments.iterations import iterations_folder
-from e2e_course.presets import Fig9Scope
+from e2e_course.presets import Fig9Scope, cpu_name
 
-from pipeline import cpu_name
 
 
 def stages(root: Path, models: tuple) -> list:

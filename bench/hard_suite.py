@@ -20,11 +20,10 @@ from e2e_course.evaluation.metrics import EvalConfig
 from e2e_course.evaluation.stats import intervals_of
 from e2e_course.experiments.pipeline import plan_models
 from e2e_course.plotting import pyplot
-from e2e_course.presets import default_workers
+from e2e_course.presets import cpu_name, default_workers
 from e2e_course.report.figures import display_name, plot_suite
 from e2e_course.report.run_report import comparison_lines, suite_table
 
-from pipeline import cpu_name
 
 
 def main() -> None:

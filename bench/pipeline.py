@@ -11,27 +11,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from e2e_course.presets import cpu_name
+
 STAGES = (("[1/5]", "record the expert"), ("[2/5] train pilotnet", "train PilotNet"),
           ("[2/5] train efficientnet_lite0", "EfficientNet-Lite0: feature pass + head"),
           ("[2/5] train vgg19", "VGG-19: feature pass + head"), ("[3/5]", "benchmark (closed loop)"),
           ("[4/5]", "diagnose + report"))
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def run(cmd: list[str]) -> tuple[list[tuple[float, str]], float]:

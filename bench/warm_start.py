@@ -20,14 +20,13 @@ from pathlib import Path
 
 from e2e_course.evaluation.benchmark import model_spec, run_suite
 from e2e_course.evaluation.stats import compare_runs
-from e2e_course.experiments.iterations import IterationConfig, iterations_folder, round_data
+from e2e_course.experiments.iterations import IterationConfig, iterations_folder, round0_data, round_data
 from e2e_course.learn.train import TrainConfig
 from e2e_course.learn.train_one import read_done, train_one
-from e2e_course.presets import Fig9Scope, default_workers, get_preset
+from e2e_course.presets import Fig9Scope, cpu_name, default_workers, get_preset
 from e2e_course.report.figures import display_name
 from e2e_course.sim.scenarios import level_names
 
-from pipeline import cpu_name
 
 
 def main() -> None:
@@ -43,7 +42,7 @@ def main() -> None:
     if not (root / args.way / f"round-{args.round}").is_dir():
         raise SystemExit(f"--run: {root / args.way / f'round-{args.round}'} is missing; make it with "
                          f"e2e-course pipeline --preset {preset.name} --iterations {args.round} --out {args.run}")
-    base = root / "round-0" / "data" if preset.first_run_frames else args.run / "data"
+    base = round0_data(args.run, root, preset)
     evaluation = IterationConfig(preset=preset, levels=levels, workers=default_workers(), progress=False).evaluation()
     out = args.run / "bench" / "warm-start" / f"{args.way}-round-{args.round}"
     rows, verdicts = [], []

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -117,6 +118,17 @@ def default_workers() -> int:
     """Worker processes of collect and the pipeline's benchmark: one per usable CPU core, at most 4."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, min(cores, MAX_WORKERS))
+
+
+def cpu_name() -> str:
+    """The CPU kind every stated figure names (bench scripts, notebook headers)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
 
 
 class PresetError(CourseError, ValueError):

@@ -20,17 +20,12 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 
+from e2e_course.presets import cpu_name
+
 ROOT = Path(__file__).resolve().parents[1]
 WIDGET = "application/vnd.jupyter.widget-view+json"
 PROGRESS = re.compile(r"\d+%\|[^|]*\| *\d+/\d+|it/s\]|IProgress not found")
 HEADER = re.compile(r"\n*\*Outputs below: the `\w+` preset, executed in .*?\*\s*$", re.S)
-
-
-def cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown CPU"
 
 
 def clean(nb) -> None:

@@ -112,6 +112,11 @@ def read_manifest(root: str | os.PathLike) -> dict:
     return manifest
 
 
+def read_manifest_if_any(root) -> dict | None:
+    """:func:`read_manifest`, or None when nothing is recorded at ``root`` yet."""
+    return read_manifest(root) if (Path(root) / MANIFEST).is_file() else None
+
+
 def check_totals(root, manifest: dict, meta: np.ndarray) -> None:
     """The manifest's totals against the frames its shards hold (``meta``: their metadata rows):
     ``counts.frames``, ``counts.per_strategy`` and each episode's ``frames``. A total that does

@@ -8,11 +8,10 @@ dataset folder, atomically, and a stopped round resumes with the seeds it has no
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..data.dataset import MANIFEST
+from ..data.dataset import read_manifest_if_any
 from ..drive.backends import make_backend
 from ..drive.drivers.dagger import DaggerDriver
 from ..drive.drivers.expert import ExpertDriver
@@ -63,14 +62,13 @@ class DaggerPlan:
 
 def recorded_seeds(out: Path) -> set:
     """Seeds the dataset at ``out`` holds an episode of (none when there is no dataset yet)."""
-    path = Path(out) / MANIFEST
-    return set(json.loads(path.read_text())["seeds"]) if path.is_file() else set()
+    manifest = read_manifest_if_any(out)
+    return set(manifest["seeds"]) if manifest else set()
 
 
 def next_episode(out: Path) -> int:
-    path = Path(out) / MANIFEST
-    episodes = json.loads(path.read_text())["episodes"] if path.is_file() else []
-    return max((e["episode"] for e in episodes), default=-1) + 1
+    manifest = read_manifest_if_any(out)
+    return max((e["episode"] for e in (manifest or {}).get("episodes", [])), default=-1) + 1
 
 
 def record_dagger(out, plan: DaggerPlan) -> Path:

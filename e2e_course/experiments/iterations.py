@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..data.dataset import read_manifest_if_any
 from ..drive.drivers.dagger import beta_schedule
 from ..drive.lockstep import check_count
 from ..errors import CourseError
@@ -156,6 +157,12 @@ def round_folder(out, root: Path, sizes: Preset, way: str, r: int) -> Path:
     return root / "round-0" if sizes.first_run_frames is not None else Path(out)
 
 
+def round0_data(out, root: Path, sizes: Preset) -> Path:
+    """The dataset round 0 trains on and later rounds add to: the first run's recording in
+    ``root/round-0/data`` (or, without ``first_run_frames``, the pipeline's ``out/data``)."""
+    return root / "round-0" / "data" if sizes.first_run_frames is not None else Path(out) / "data"
+
+
 def round_data(root: Path, base: Path, way: str, r: int, kind: str | None = None) -> list:
     """The dataset folders round ``r`` of ``way`` trains on: round 0's ``base``, then what each round
     added (a mix round's expert frames; a DAgger round's, ``kind``'s own rollouts)."""
@@ -176,8 +183,8 @@ def first_run(out: Path, root: Path, base_models: dict, config: IterationConfig,
     sizes = config.sizes
     if sizes.first_run_frames is None:
         log(f"      round 0: the pipeline's models on {config.levels}")
-        return dict(base_models), out / "data", _evaluate(base_models, out, config, log)
-    data = root / "round-0" / "data"
+        return dict(base_models), round0_data(out, root, sizes), _evaluate(base_models, out, config, log)
+    data = round0_data(out, root, sizes)
     log(f"      round 0: a first run, {sizes.first_run_frames} frames on the course with the default mix")
     _collect_once(data, CollectConfig.from_preset(sizes, frames=sizes.first_run_frames, conditions=COURSE_ONLY,
                                                   mix=dict(DEFAULT_MIX), seed=config.seed, view=config.view,
@@ -197,10 +204,9 @@ def round0_note(config: IterationConfig) -> str:
 
 def _check_round(data: Path, mix: dict, conditions: tuple) -> None:
     """A round's data must have been recorded with the mix and conditions this round asks for."""
-    path = data / "manifest.json"
-    if not path.is_file():
+    manifest = read_manifest_if_any(data)
+    if manifest is None:
         return
-    manifest = json.loads(path.read_text())
     recorded_mix = manifest.get("settings", {}).get("mix")
     recorded = [e.get("condition") for e in manifest["episodes"]]
     if recorded_mix not in (None, mix) or recorded != [conditions[i % len(conditions)] for i in range(len(recorded))]:
