@@ -57,3 +57,11 @@ def test_fig9_level_by_level_draws_a_row_per_level_with_interval_bands():
     assert list(fig.axes[2].lines[0].get_ydata()) == [20.0, 50.0]             # the traffic row's mix line
     assert len(fig.axes[2].collections) == 2 and "level by level" in fig._suptitle.get_text()
     assert fig.axes[1].get_legend() is not None and fig.axes[3].get_legend() is None
+    # each row's autonomy axis starts at the decade below its lowest interval, not at 0
+    assert fig.axes[1].get_ylim() == (30.0, 101) and fig.axes[3].get_ylim() == (0.0, 101)
+
+
+def test_fig9_autonomy_axis_shows_rounds_near_100():
+    high = Interval(98.0, 96.0, 100.0, 0.95, 10, "%")
+    fig = plot_iterations({("mix", "pilotnet"): [{"ttf": high, "autonomy": high}] * 3})
+    assert fig.axes[1].get_ylim() == (90.0, 101)
