@@ -176,7 +176,8 @@ def plot_iterations(rounds: dict, axes=None, levels: str = "", episode_s: float 
     axes[0].set(title="mean time to first failure" + cap, xlabel="round", ylabel="time to first failure (s)")
     # autonomy from the lowest interval's decade up: a 0-100 axis would flatten the 97-vs-100 rounds
     low = min(r["autonomy"].low for series in rounds.values() for r in series)
-    axes[1].set(title="autonomy", xlabel="round", ylabel="autonomy (%)", ylim=(max(0.0, 10 * np.floor(low / 10 - 0.2)), 101))
+    axes[1].set(title="autonomy", xlabel="round", ylabel="autonomy (%)",
+                ylim=(max(0.0, 10 * np.floor(low / 10 - 0.2)), 101))
     for ax in axes:
         ax.set_xticks(range(max(len(s) for s in rounds.values())))
     if levels:
