@@ -28,7 +28,7 @@ from ..record.config import CollectConfig
 from ..report.figures import display_name
 from ..report.run_report import write_report
 from ..sim.scenarios import level_names
-from .iterations import WAYS, IterationConfig, run_iterations
+from .iterations import WAYS, IterationConfig, iterations_folder, run_iterations
 
 MODEL_ORDER = ("pilotnet", "efficientnet_lite0", "vgg19")
 
@@ -144,7 +144,7 @@ def run_pipeline(out="runs/pipeline", config: PipelineConfig = PipelineConfig(),
         log(f"[+] Fig. 9 over {config.iterations} rounds of data iteration ({', '.join(iteration.ways)})")
         base = {k: t["checkpoint"] for k, t in training.items() if k != "vgg19"}
         combined["iterations"] = run_iterations(out, base, iteration, log)
-        log(f"      {shown(out)}/iterations*/report.md")
+        log(f"      {shown(iterations_folder(out, iteration.levels, base, iteration.warm_start) / 'report.md')}")
     return combined
 
 
