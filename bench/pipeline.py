@@ -2,15 +2,17 @@
 
     python bench/pipeline.py [--preset quick] [--out FOLDER] [--workers N]
 
-Runs ``e2e-course pipeline`` from scratch in a fresh folder (a temporary one unless ``--out``),
-stamps each line it prints as it arrives, and prints the time between stage markers as a table
-(seconds and share of the whole), then the benchmark's verdicts: each model against the constant
-driver, paired on the same seeds, per level, with the 95 % interval of the difference in autonomy.
+Runs ``e2e-course pipeline`` from scratch in a fresh folder (a temporary one unless ``--out``) with
+an empty feature cache beside it, as on a fresh install; stamps each line it prints as it arrives,
+and prints the time between stage markers as a table (seconds and share of the whole), then the
+benchmark's verdicts: each model against the constant driver, paired on the same seeds, per level,
+with the 95 % interval of the difference in autonomy.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -25,10 +27,10 @@ STAGES = (("[1/5]", "record the expert"), ("[2/5] train pilotnet", "train PilotN
           ("[4/5]", "diagnose + report"))
 
 
-def run(cmd: list[str]) -> tuple[list[tuple[float, str]], float]:
+def run(cmd: list[str], env: dict) -> tuple[list[tuple[float, str]], float]:
     """(seconds since start, line) for every printed line, and the total wall time."""
     t0, stamped = time.perf_counter(), []
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as p:
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as p:
         for line in p.stdout:
             stamped.append((time.perf_counter() - t0, line.rstrip()))
     if p.returncode:
@@ -75,9 +77,10 @@ def main() -> None:
         sys.exit(f"--out {out}: exists; the bench times a run from scratch")
     cmd = [sys.executable, "-m", "e2e_course", "pipeline", "--preset", a.preset, "--out", str(out), "--no-progress"]
     cmd += ["--workers", str(a.workers)] if a.workers else []
-    stamped, total = run(cmd)
+    # a feature cache of its own: a first run on a fresh install finds none
+    stamped, total = run(cmd, {**os.environ, "E2E_COURSE_CACHE": str(out.parent / f"{out.name}-feature-cache")})
     print(f"e2e-course pipeline --preset {a.preset}, from scratch | {cpu_name()}, "
-          f"{len(__import__('os').sched_getaffinity(0))} cores")
+          f"{len(os.sched_getaffinity(0))} cores")
     print("| stage | wall s | share |\n|---|---:|---:|")
     for name, seconds in split(stamped, total):
         print(f"| {name} | {seconds:.0f} | {seconds / total:.0%} |")
