@@ -20,7 +20,6 @@ from e2e_course.experiments.iterations import iterations_folder
 from e2e_course.presets import Fig9Scope, cpu_name
 
 
-
 def stages(root: Path, models: tuple) -> list:
     """(round, stage, file whose write ends it) in the order the run made them."""
     rows = [("round 0", "record", root / "round-0" / "data" / "manifest.json")]

@@ -25,7 +25,6 @@ from e2e_course.report.figures import display_name, plot_suite
 from e2e_course.report.run_report import comparison_lines, suite_table
 
 
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, default=Path("runs/laptop"))

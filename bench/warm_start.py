@@ -28,7 +28,6 @@ from e2e_course.report.figures import display_name
 from e2e_course.sim.scenarios import level_names
 
 
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, default=Path("runs/laptop"))

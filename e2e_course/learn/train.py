@@ -61,6 +61,9 @@ from .weights import load_backbone_weights
 DEFAULT_COLOUR = {"pilotnet": "yuv", "vgg19": "rgb_imagenet", "efficientnet_lite0": "rgb"}
 # Settings a resumed run may change; any other TrainConfig field must be what the run started with.
 RESUMABLE_CHANGES = ("epochs", "patience", "device", "num_workers", "weights")
+# Settings a call may differ in and still be given a finished run (``train_one``); its epochs must
+# match, and ``init`` counts only as warm start or not, since run folders may move.
+FINISHED_RUN_CHANGES = ("patience", "device", "num_workers", "weights", "allow_random_init")
 HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_rmse_steering", "val_rmse_throttle",
                   "train_seconds", "val_seconds", "images_per_s", "wall_seconds")
 
@@ -375,11 +378,11 @@ class TrainState:
         return out if optimizer is None else {"optimizer": optimizer.state_dict(), **out}
 
 
-def _settings_differ(saved: dict, now: dict) -> str | None:
-    """The first TrainConfig field (outside ``RESUMABLE_CHANGES``) whose value differs, or None."""
+def settings_differ(saved: dict, now: dict, may_differ: tuple = RESUMABLE_CHANGES) -> str | None:
+    """The first TrainConfig field (outside ``may_differ``) whose value differs, or None."""
     plain = lambda d: json.loads(json.dumps(d, sort_keys=True, default=str))     # noqa: E731  tuples -> lists
     saved, now = plain(saved), plain(now)
-    return next((k for k in sorted(set(saved) | set(now)) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k)),
+    return next((k for k in sorted(set(saved) | set(now)) if k not in may_differ and saved.get(k) != now.get(k)),
                 None)
 
 
@@ -416,7 +419,7 @@ def resume_state(last_path: Path, model, optimizer, meta_expected: dict, log=pri
         raise CheckpointError(f"{last_path}: trained with weights {ckpt['meta'].get('weights')}, "
                               f"this run has {meta_expected['weights']}")
     saved_cfg, now_cfg = ckpt["meta"].get("train_config") or {}, meta_expected["train_config"]
-    differs = _settings_differ(saved_cfg, now_cfg)
+    differs = settings_differ(saved_cfg, now_cfg)
     if differs is not None:
         raise CheckpointError(f"{last_path}: the run started with {differs}={saved_cfg.get(differs)!r}, this one has "
                               f"{differs}={now_cfg.get(differs)!r}; resume with the run's settings, or train into "

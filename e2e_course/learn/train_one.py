@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from ..files import atomic_write_json, shown
-from .train import TrainConfig, TrainError, train
+from .train import FINISHED_RUN_CHANGES, TrainConfig, TrainError, settings_differ, train
 
 DONE_FILE = "pipeline_done.json"
 
@@ -18,16 +18,9 @@ def read_done(run_dir) -> dict | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-# The settings a finished run must share with the call that finds it (device, weights file, patience
-# and the like may differ); ``init`` counts only as warm start or not, since run folders may move.
-CHECKED_SETTINGS = ("model", "preset", "epochs", "batch_size", "lr", "seed", "train_frames", "val_frames",
-                    "val_fraction", "split_folders", "colour", "model_config", "balance", "augment", "feature_cache",
-                    "variants")
-
-
-def _settings(train_config: dict) -> dict:
-    d = json.loads(json.dumps({k: train_config.get(k) for k in CHECKED_SETTINGS}))
-    return {**d, "warm start": train_config.get("init") is not None}
+def _as_finished(train_config: dict) -> dict:
+    """A run's settings as a finished run is matched on: ``init`` as whether it was warm-started."""
+    return {**{k: v for k, v in train_config.items() if k != "init"}, "warm start": train_config.get("init") is not None}
 
 
 def check_same_settings(run_dir: Path, config: TrainConfig) -> None:
@@ -35,12 +28,12 @@ def check_same_settings(run_dir: Path, config: TrainConfig) -> None:
     history = run_dir / "history.json"
     if not history.is_file():
         return
-    old = _settings(json.loads(history.read_text()).get("info", {}).get("train_config", {}))
-    new = _settings(config.to_dict())
-    for key in new:
-        if old[key] != new[key]:
-            raise TrainError(f"{shown(run_dir)}: trained earlier with {key}={old[key]!r}, asked for {new[key]!r}; "
-                             "move the folder aside or choose another --out (nothing was changed)")
+    old = _as_finished(json.loads(history.read_text()).get("info", {}).get("train_config", {}))
+    new = _as_finished(config.to_dict())
+    key = settings_differ(old, new, FINISHED_RUN_CHANGES)
+    if key is not None:
+        raise TrainError(f"{shown(run_dir)}: trained earlier with {key}={old.get(key)!r}, asked for {new.get(key)!r}; "
+                         "move the folder aside or choose another --out (nothing was changed)")
 
 
 def train_one(data, run_dir, config: TrainConfig, progress: bool = True, log=print) -> dict:
